@@ -1,0 +1,202 @@
+//! The `coevo body` command-line contract: names, output keys, errors.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn coevo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coevo"))
+        .args(args)
+        .output()
+        .expect("run coevo")
+}
+
+fn ok_json(args: &[&str]) -> Value {
+    let out = coevo(args);
+    assert!(
+        out.status.success(),
+        "coevo {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = coevo(args);
+    assert!(!out.status.success(), "coevo {args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "one-line error expected: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "error for {args:?} should mention {needle:?}: {err}"
+    );
+}
+
+fn reference_bodies() -> Vec<Value> {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../common/tests/data/morph_measures.json");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["bodies"].as_array().unwrap().clone()
+}
+
+fn write(dir: &Path, name: &str, value: &Value) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, serde_json::to_string(value).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn measures_prints_every_key_and_every_cell() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = reference_bodies()
+        .into_iter()
+        .find(|b| b["name"] == "mixed_rotations_3d")
+        .unwrap();
+    let file = write(dir.path(), "t.json", &body["tree"]);
+    let out = ok_json(&["body", "measures", file.to_str().unwrap()]);
+    let keys: Vec<&str> = out
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.as_str())
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            "m",
+            "b",
+            "h",
+            "leaves",
+            "depth",
+            "width",
+            "height",
+            "rel_size",
+            "proportion",
+            "rel_num_limbs",
+            "symmetry",
+            "branching",
+            "coverage",
+            "rel_num_bricks",
+            "rel_num_hinges",
+            "length_of_limbs",
+            "joints",
+            "cells"
+        ]
+    );
+    assert_eq!(out["m"], body["measures"]["num_modules"]);
+    for m in body["measures"]["modules_dfs"].as_array().unwrap() {
+        let path = m["path"].as_str().unwrap();
+        assert_eq!(
+            out["cells"][path], m["grid_cell_rel_core"],
+            "cell of {path}"
+        );
+    }
+}
+
+#[test]
+fn ted_prints_the_distance() {
+    let dir = tempfile::tempdir().unwrap();
+    let bodies = reference_bodies();
+    let find = |n: &str| bodies.iter().find(|b| b["name"] == n).unwrap()["tree"].clone();
+    let a = write(dir.path(), "a.json", &find("plus_4_hinges"));
+    let b = write(dir.path(), "b.json", &find("plus_4_hinge_brick_limbs"));
+    let out = ok_json(&["body", "ted", a.to_str().unwrap(), b.to_str().unwrap()]);
+    assert_eq!(out, serde_json::json!({"ted": 12}));
+}
+
+#[test]
+fn random_and_develop_agree_and_are_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    for query in ["bfs", "random"] {
+        let r = ok_json(&["body", "random", "--query", query, "--seed", "5"]);
+        assert_eq!(
+            r,
+            ok_json(&["body", "random", "--query", query, "--seed", "5"])
+        );
+        assert_ne!(
+            r,
+            ok_json(&["body", "random", "--query", query, "--seed", "6"])
+        );
+        let whole = write(dir.path(), "whole.json", &r);
+        let genome = write(dir.path(), "genome.json", &r["genome"]);
+        for file in [whole, genome] {
+            let tree = ok_json(&["body", "develop", file.to_str().unwrap(), "--query", query]);
+            assert_eq!(tree, r["tree"], "{query}");
+        }
+        // The printed tree is a valid input to the other commands.
+        let tree = write(dir.path(), "tree.json", &r["tree"]);
+        let m = ok_json(&["body", "measures", tree.to_str().unwrap()]);
+        assert!(m["m"].as_u64().unwrap() <= 10);
+    }
+}
+
+#[test]
+fn bad_input_gives_a_one_line_error_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    fails_with(
+        &["body", "measures", "/no/such/tree.json"],
+        "cannot read /no/such/tree.json",
+    );
+    let broken = dir.path().join("broken.json");
+    std::fs::write(&broken, "{\"type\": \"core\",").unwrap();
+    fails_with(
+        &["body", "measures", broken.to_str().unwrap()],
+        "not valid JSON",
+    );
+    let bad_face = write(
+        dir.path(),
+        "face.json",
+        &serde_json::json!({"type": "core", "children": {"front": {"type": "hinge", "children": {"attachment": {"type": "brick", "children": {"back": {"type": "brick"}}}}}}}),
+    );
+    fails_with(
+        &["body", "measures", bad_face.to_str().unwrap()],
+        "`front/attachment/back`",
+    );
+    let bad_type = write(
+        dir.path(),
+        "type.json",
+        &serde_json::json!({"type": "wheel"}),
+    );
+    fails_with(
+        &[
+            "body",
+            "ted",
+            bad_type.to_str().unwrap(),
+            bad_face.to_str().unwrap(),
+        ],
+        "wheel",
+    );
+    // A tree is not a genome.
+    let tree = write(
+        dir.path(),
+        "tree.json",
+        &serde_json::json!({"type": "core"}),
+    );
+    fails_with(
+        &["body", "develop", tree.to_str().unwrap(), "--query", "bfs"],
+        "not a valid body genotype",
+    );
+    let out = coevo(&["body", "random", "--query", "sideways"]);
+    assert!(!out.status.success());
+}
+
+#[test]
+fn every_command_explains_itself() {
+    for args in [
+        vec!["--help"],
+        vec!["body", "--help"],
+        vec!["body", "measures", "--help"],
+        vec!["body", "ted", "--help"],
+        vec!["body", "random", "--help"],
+        vec!["body", "develop", "--help"],
+    ] {
+        let out = coevo(&args);
+        assert!(out.status.success(), "{args:?}");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Usage: coevo"), "{args:?}: {text}");
+    }
+}
