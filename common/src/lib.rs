@@ -16,12 +16,18 @@
 //! * [`measures`]: the morphological traits and the tree-edit distance.
 
 pub mod body;
+pub mod config;
 pub mod controller;
 pub mod develop;
+pub mod evaluate;
 pub mod genotype;
 pub mod learn;
 pub mod measures;
+pub mod mjcf;
 pub mod rng;
+pub mod scene;
+pub mod simulate;
+pub mod task;
 
 /// The version of the science: every stored result carries it. Bump it whenever a change
 /// alters any computed value (golden tests catch accidental changes).

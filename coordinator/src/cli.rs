@@ -19,6 +19,113 @@ pub enum Command {
     /// Inspect bodies: measures, tree-edit distance, development of genotypes.
     #[command(subcommand)]
     Body(BodyCommand),
+    /// Simulate one robot on the point-navigation task (with --learn, its whole RevDE job) and
+    /// print its fitness, final position, physical sanity figures, simulations, physics steps
+    /// and CPU seconds.
+    Eval(EvalArgs),
+    /// Measure simulation speed (simulated seconds per CPU second) and sanity on reference
+    /// robots, and the cost of one full learning job.
+    Bench(BenchArgs),
+}
+
+/// `coevo eval`
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The body tree (JSON tree format).
+    #[arg(long)]
+    pub tree: PathBuf,
+    /// A brain genotype (JSON); without it, a random N(0, 1) brain from --seed.
+    #[arg(long, conflicts_with = "seed")]
+    pub brain: Option<PathBuf>,
+    /// Seeds the random brain and the learner.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Run the full learning job (RevDE, 280 simulations by default) and report the best.
+    #[arg(long)]
+    pub learn: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the 5 Hz samples (t, x, y, z, yaw) of the (learned) robot's run to this CSV.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
+    /// Physics and task settings.
+    #[command(flatten)]
+    pub physics: PhysicsArgs,
+}
+
+/// `coevo bench`
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Robots to time: plus10 (the headline robot), plus8, random-N (the random-query body
+    /// of seed N).
+    #[arg(long, value_delimiter = ',', default_values_t = ["plus10".to_string(), "plus8".to_string(), "random-1".to_string(), "random-2".to_string(), "random-3".to_string()])]
+    pub robots: Vec<String>,
+    /// Timed simulations per robot (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Skip timing the full learning job.
+    #[arg(long)]
+    pub no_learning_job: bool,
+    /// Physics and task settings.
+    #[command(flatten)]
+    pub physics: PhysicsArgs,
+}
+
+/// The collision model on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CollisionArg {
+    /// Every box is a collider.
+    Full,
+    /// Core, bricks and hinge end plates collide; frames and servo bodies are mass only.
+    Plate,
+}
+
+/// Physics and task settings shared by `eval` and `bench` (defaults: the paper's).
+#[derive(Debug, Clone, Args)]
+pub struct PhysicsArgs {
+    /// Collision model.
+    #[arg(long, value_enum, default_value_t = CollisionArg::Plate)]
+    pub collision: CollisionArg,
+    /// Physics steps per simulated second.
+    #[arg(long, default_value_t = 45)]
+    pub physics_hz: u32,
+    /// Solver iterations per step.
+    #[arg(long, default_value_t = 1)]
+    pub solver_iterations: u32,
+    /// Internal PGS iterations per solver iteration.
+    #[arg(long, default_value_t = 6)]
+    pub pgs_iterations: u32,
+    /// Simulated seconds per episode.
+    #[arg(long, default_value_t = 40.0)]
+    pub sim_seconds: f64,
+    /// Turn the closed-loop steering off.
+    #[arg(long)]
+    pub no_steering: bool,
+    /// RevDE iterations after the initial population (9: 280 simulations).
+    #[arg(long, default_value_t = 9)]
+    pub revde_iterations: usize,
+}
+
+impl PhysicsArgs {
+    /// The evaluation config these flags describe.
+    pub fn to_config(&self) -> coevo_common::config::EvalConfig {
+        let mut c = coevo_common::config::EvalConfig::default();
+        c.physics.collision_shapes = match self.collision {
+            CollisionArg::Full => coevo_common::scene::CollisionShapes::Full,
+            CollisionArg::Plate => coevo_common::scene::CollisionShapes::Plate,
+        };
+        c.physics.physics_hz = self.physics_hz;
+        c.physics.solver_iterations = self.solver_iterations;
+        c.physics.pgs_iterations = self.pgs_iterations;
+        c.task.sim_seconds = self.sim_seconds;
+        c.control.steering = !self.no_steering;
+        c.learning.iterations = self.revde_iterations;
+        c
+    }
 }
 
 /// A query mechanism on the command line.
@@ -78,6 +185,14 @@ pub enum BodyCommand {
         /// Development limits.
         #[command(flatten)]
         limits: Limits,
+    },
+    /// Print a body tree as a MuJoCo MJCF model (same boxes, masses, joints, servos, floor).
+    Mjcf {
+        /// The body tree.
+        tree: PathBuf,
+        /// Which boxes collide (as in the simulation).
+        #[arg(long, value_enum, default_value_t = CollisionArg::Plate)]
+        collision: CollisionArg,
     },
     /// Develop a body genotype into a body tree and print the tree.
     Develop {

@@ -1,0 +1,279 @@
+//! The evaluation parameters: development limits, physics, controller, task and learning.
+//! Every default is the paper's (SPEC.md, PHYSICS.md); every field is a configuration key, and
+//! [`EvalConfig::validate`] names the key and the allowed range of anything out of range.
+
+use crate::develop::DevelopConfig;
+use crate::learn::RevDeConfig;
+use crate::scene::layout::CollisionShapes;
+use serde::{Deserialize, Serialize};
+
+/// Whether robot parts collide with each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelfCollision {
+    /// Parts collide unless a hinge joins them.
+    Nonadjacent,
+    /// Parts only collide with the ground.
+    None,
+}
+
+/// The physics settings; fitness values are comparable only under one setting.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhysicsConfig {
+    /// Physics steps per simulated second.
+    pub physics_hz: u32,
+    /// Solver iterations (substeps) per step.
+    pub solver_iterations: u32,
+    /// Internal PGS iterations per solver iteration.
+    pub pgs_iterations: u32,
+    /// Which boxes are colliders.
+    pub collision_shapes: CollisionShapes,
+    /// Whether non-adjacent robot parts collide.
+    pub self_collision: SelfCollision,
+    /// Friction of the ground and of robot parts.
+    pub friction: f64,
+    /// Servo stiffness (N m / rad).
+    pub servo_kp: f64,
+    /// Servo damping (N m s / rad).
+    pub servo_kd: f64,
+    /// Servo torque limit (N m).
+    pub servo_max_torque: f64,
+    /// Joint range: angles in [-range, range] (rad).
+    pub joint_range: f64,
+    /// Gravity (m / s^2, downward).
+    pub gravity: f64,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        PhysicsConfig {
+            physics_hz: 45,
+            solver_iterations: 1,
+            pgs_iterations: 6,
+            collision_shapes: CollisionShapes::Plate,
+            self_collision: SelfCollision::Nonadjacent,
+            friction: 1.0,
+            servo_kp: 1.0,
+            servo_kd: 0.05,
+            servo_max_torque: 0.948,
+            // 60 degrees (PHYSICS.md writes 1.047197551).
+            joint_range: std::f64::consts::FRAC_PI_3,
+            gravity: 9.81,
+        }
+    }
+}
+
+/// The controller settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// CPG updates (and target changes) per simulated second.
+    pub control_hz: u32,
+    /// The initial value of every CPG neuron.
+    pub cpg_initial_state: f64,
+    /// Closed-loop steering on or off.
+    pub steering: bool,
+    /// The exponent of the steering damping.
+    pub steering_power: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        ControlConfig {
+            control_hz: 5,
+            cpg_initial_state: std::f64::consts::FRAC_1_SQRT_2,
+            steering: true,
+            steering_power: 7.0,
+        }
+    }
+}
+
+/// The point-navigation task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Simulated seconds per episode.
+    pub sim_seconds: f64,
+    /// Position samples per simulated second.
+    pub sample_hz: u32,
+    /// The targets, in order (x, y in m).
+    pub targets: Vec<[f64; 2]>,
+    /// A target is reached within this distance (m).
+    pub reach_radius: f64,
+    /// The weight of the path length in the fitness.
+    pub omega: f64,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        TaskConfig {
+            sim_seconds: 40.0,
+            sample_hz: 5,
+            targets: vec![[1.0, -1.0], [0.0, -2.0]],
+            reach_radius: 0.1,
+            omega: 0.1,
+        }
+    }
+}
+
+/// Everything that decides an evaluation's result besides the genotypes and the seed.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Development.
+    pub develop: DevelopConfig,
+    /// Physics.
+    pub physics: PhysicsConfig,
+    /// Controller.
+    pub control: ControlConfig,
+    /// Task.
+    pub task: TaskConfig,
+    /// Lifetime learning.
+    pub learning: RevDeConfig,
+}
+
+fn check(ok: bool, key: &str, value: impl std::fmt::Display, range: &str) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{key} = {value} is out of range: {range}"))
+    }
+}
+
+impl EvalConfig {
+    /// Checks every value, naming the first key out of range.
+    pub fn validate(&self) -> Result<(), String> {
+        self.develop.validate()?;
+        self.learning.validate()?;
+        let p = &self.physics;
+        check(
+            (1..=10_000).contains(&p.physics_hz),
+            "physics.physics_hz",
+            p.physics_hz,
+            "1..=10000",
+        )?;
+        check(
+            (1..=100).contains(&p.solver_iterations),
+            "physics.solver_iterations",
+            p.solver_iterations,
+            "1..=100",
+        )?;
+        check(
+            (1..=100).contains(&p.pgs_iterations),
+            "physics.pgs_iterations",
+            p.pgs_iterations,
+            "1..=100",
+        )?;
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        check(nonneg(p.friction), "physics.friction", p.friction, ">= 0")?;
+        check(nonneg(p.servo_kp), "physics.servo_kp", p.servo_kp, ">= 0")?;
+        check(nonneg(p.servo_kd), "physics.servo_kd", p.servo_kd, ">= 0")?;
+        check(
+            pos(p.servo_max_torque),
+            "physics.servo_max_torque",
+            p.servo_max_torque,
+            "> 0",
+        )?;
+        check(
+            pos(p.joint_range) && p.joint_range <= std::f64::consts::PI,
+            "physics.joint_range",
+            p.joint_range,
+            "(0, pi]",
+        )?;
+        check(nonneg(p.gravity), "physics.gravity", p.gravity, ">= 0")?;
+        let c = &self.control;
+        check(
+            c.control_hz >= 1 && p.physics_hz % c.control_hz == 0,
+            "control.control_hz",
+            c.control_hz,
+            "a divisor of physics.physics_hz",
+        )?;
+        check(
+            c.cpg_initial_state.is_finite(),
+            "control.cpg_initial_state",
+            c.cpg_initial_state,
+            "finite",
+        )?;
+        check(
+            nonneg(c.steering_power),
+            "control.steering_power",
+            c.steering_power,
+            ">= 0",
+        )?;
+        let t = &self.task;
+        check(
+            pos(t.sim_seconds) && t.sim_seconds <= 3600.0,
+            "task.sim_seconds",
+            t.sim_seconds,
+            "(0, 3600]",
+        )?;
+        check(
+            t.sample_hz >= 1 && p.physics_hz % t.sample_hz == 0,
+            "task.sample_hz",
+            t.sample_hz,
+            "a divisor of physics.physics_hz",
+        )?;
+        let steps = t.sim_seconds * f64::from(p.physics_hz);
+        check(
+            (steps - steps.round()).abs() < 1e-9,
+            "task.sim_seconds",
+            t.sim_seconds,
+            "a whole number of physics steps",
+        )?;
+        check(
+            !t.targets.is_empty(),
+            "task.targets",
+            "[]",
+            "at least one target",
+        )?;
+        for tg in &t.targets {
+            check(
+                tg.iter().all(|v| v.is_finite()),
+                "task.targets",
+                format!("{tg:?}"),
+                "finite",
+            )?;
+        }
+        check(
+            pos(t.reach_radius),
+            "task.reach_radius",
+            t.reach_radius,
+            "> 0",
+        )?;
+        check(nonneg(t.omega), "task.omega", t.omega, ">= 0")?;
+        Ok(())
+    }
+
+    /// Physics steps per episode.
+    pub fn steps(&self) -> u64 {
+        (self.task.sim_seconds * f64::from(self.physics.physics_hz)).round() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_the_papers() {
+        let c = EvalConfig::default();
+        c.validate().unwrap();
+        assert_eq!(c.steps(), 1800);
+        assert_eq!(c.learning.budget(), 280);
+    }
+
+    #[test]
+    fn errors_name_the_key() {
+        let mut c = EvalConfig::default();
+        c.control.control_hz = 7;
+        assert!(c.validate().unwrap_err().contains("control.control_hz"));
+        let mut c = EvalConfig::default();
+        c.task.reach_radius = -1.0;
+        assert!(c.validate().unwrap_err().contains("task.reach_radius"));
+        let e =
+            serde_json::from_str::<EvalConfig>(r#"{"physics": {"physics_hertz": 3}}"#).unwrap_err();
+        assert!(e.to_string().contains("physics_hertz"), "{e}");
+    }
+}

@@ -1,0 +1,176 @@
+//! The one entry point a worker calls: [`evaluate`] a [`Job`] (develop the body, learn its
+//! brain with RevDE in simulation, measure it) into a [`JobResult`]. Pure: the same job gives
+//! bit-identical results in any thread, process or order.
+
+use crate::SCIENCE_VERSION;
+use crate::body::tree::BodyTree;
+use crate::config::EvalConfig;
+use crate::develop::{QueryMechanism, develop};
+use crate::genotype::body::BodyGenotype;
+use crate::genotype::brain::{BrainGenotype, LayoutError};
+use crate::learn::revde::learn;
+use crate::measures::traits::{Measures, measure};
+use crate::rng::from_u64;
+use crate::simulate::{Probe, Robot, simulate};
+use serde::{Deserialize, Serialize};
+
+/// One evaluation: a robot's genotypes and everything that decides its result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    /// The body genotype.
+    pub body: BodyGenotype,
+    /// The inherited brain genotype.
+    pub brain: BrainGenotype,
+    /// The query mechanism that develops the body.
+    pub query: QueryMechanism,
+    /// Development, physics, controller, task and learning parameters.
+    pub config: EvalConfig,
+    /// Seeds the learner's random stream (derived by the coordinator from the run seed).
+    pub seed: u64,
+    /// Learn (the full RevDE job) or only simulate the inherited brain once.
+    pub learn: bool,
+}
+
+/// What an evaluation produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobResult {
+    /// The developed body.
+    pub tree: BodyTree,
+    /// Its morphological measures.
+    pub measures: Measures,
+    /// The fitness of the inherited brain.
+    pub pre_fitness: f64,
+    /// The best fitness found by learning (the pre-learning fitness without learning).
+    pub post_fitness: f64,
+    /// The learned weight vector (the body's brain layout's order).
+    pub learned_weights: Vec<f64>,
+    /// The inherited brain with the learned weights written back (Lamarckian).
+    pub learned_brain: BrainGenotype,
+    /// Best fitness after the initial population and after each RevDE iteration.
+    pub learning_curve: Vec<f64>,
+    /// Simulations run.
+    pub simulations: u64,
+    /// Physics steps taken over all simulations.
+    pub physics_steps: u64,
+    /// True when the inherited brain's simulation became non-finite (its fitness is then 0).
+    pub invalid: bool,
+    /// Simulations (of any candidate) that became non-finite; learning ranks them last.
+    pub invalid_simulations: u64,
+    /// The version of the science that computed this.
+    pub science_version: u32,
+}
+
+/// Why a job could not be evaluated. The science is deterministic, so none of these is worth
+/// retrying.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    /// The configuration is out of range.
+    #[error("invalid evaluation config: {0}")]
+    Config(String),
+    /// The body has more modules than the limit.
+    #[error("the body has {modules} modules, over the limit of {limit}")]
+    TooManyModules {
+        /// Modules in the body.
+        modules: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// The body cannot be laid out (a hinge outside the brain grid, an invalid tree).
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+}
+
+/// Evaluates a job: develops the body, then [`evaluate_tree`].
+pub fn evaluate(job: &Job) -> Result<JobResult, EvalError> {
+    job.config.validate().map_err(EvalError::Config)?;
+    let tree = develop(&job.body, job.query, &job.config.develop);
+    evaluate_tree(&tree, &job.brain, &job.config, job.seed, job.learn)
+}
+
+/// Evaluates a given body with a brain: simulates the inherited weights and, with `learn`,
+/// runs RevDE from them.
+pub fn evaluate_tree(
+    tree: &BodyTree,
+    brain: &BrainGenotype,
+    config: &EvalConfig,
+    seed: u64,
+    learn_weights: bool,
+) -> Result<JobResult, EvalError> {
+    config.validate().map_err(EvalError::Config)?;
+    let modules = tree.module_count();
+    if modules > config.develop.max_modules {
+        return Err(EvalError::TooManyModules {
+            modules,
+            limit: config.develop.max_modules,
+        });
+    }
+    let measures = measure(tree, config.develop.max_modules).map_err(LayoutError::from)?;
+    let robot = Robot::new(tree, config)?;
+    let inherited = robot.brain.extract(brain);
+    let mut result = JobResult {
+        tree: tree.clone(),
+        measures,
+        pre_fitness: 0.0,
+        post_fitness: 0.0,
+        learned_weights: inherited.clone(),
+        learned_brain: brain.clone(),
+        learning_curve: Vec::new(),
+        simulations: 0,
+        physics_steps: 0,
+        invalid: false,
+        invalid_simulations: 0,
+        science_version: SCIENCE_VERSION,
+    };
+    if robot.hinges() == 0 {
+        // A body without hinges cannot move: fitness 0 without simulation.
+        return Ok(result);
+    }
+    let mut run = |weights: &[f64]| {
+        let e = simulate(&robot, weights, config, Probe::default());
+        result.simulations += 1;
+        result.physics_steps += e.steps;
+        if e.invalid {
+            result.invalid_simulations += 1;
+        }
+        e
+    };
+    if !learn_weights {
+        let e = run(&inherited);
+        result.pre_fitness = e.fitness;
+        result.post_fitness = e.fitness;
+        result.invalid = e.invalid;
+        return Ok(result);
+    }
+    let mut first_invalid = None;
+    let outcome = learn(&inherited, &config.learning, from_u64(seed), |w| {
+        let e = run(w);
+        first_invalid.get_or_insert(e.invalid);
+        if e.invalid {
+            f64::NEG_INFINITY
+        } else {
+            e.fitness
+        }
+    });
+    result.invalid = first_invalid.unwrap_or(false);
+    result.pre_fitness = if result.invalid {
+        0.0
+    } else {
+        outcome.initial_fitness
+    };
+    result.post_fitness = if outcome.best_fitness.is_finite() {
+        outcome.best_fitness
+    } else {
+        0.0
+    };
+    robot
+        .brain
+        .write_back(&mut result.learned_brain, &outcome.best);
+    result.learned_weights = outcome.best;
+    result.learning_curve = outcome
+        .curve
+        .into_iter()
+        .map(|f| if f.is_finite() { f } else { 0.0 })
+        .collect();
+    Ok(result)
+}

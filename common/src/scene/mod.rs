@@ -1,0 +1,8 @@
+//! The physical robot: its layout of boxes, links and joints ([`layout`], pure geometry), and
+//! the rapier3d world built from it ([`world`], the only module that names rapier types).
+
+pub mod layout;
+pub mod world;
+
+pub use layout::{CollisionShapes, Layout};
+pub use world::{Sanity, Scene};

@@ -1,0 +1,301 @@
+//! The rapier3d world of one robot: the only code that names rapier types.
+//!
+//! Every link of the [`Layout`] becomes a dynamic rigid body whose mass properties are the sum
+//! of its boxes' (colliders carry no mass, so the `plate` model keeps the full inertia); every
+//! hinge a multibody revolute joint (reduced coordinates: it cannot come apart) with a
+//! force-based position servo, a hard range and contacts between its two links disabled.
+
+use super::layout::{Layout, Mat3, Part, Vec3 as V3};
+use crate::config::{PhysicsConfig, SelfCollision};
+use rapier3d::prelude::*;
+
+type Vec3 = rapier3d::math::Vector;
+
+fn v(a: V3) -> Vec3 {
+    Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32)
+}
+
+fn rot(m: &Mat3) -> Rotation {
+    Rotation::from_mat3(&rapier3d::math::Mat3::from_cols(v(m[0]), v(m[1]), v(m[2])))
+}
+
+fn pose(origin: V3, m: &Mat3) -> Pose {
+    Pose::from_parts(v(origin), rot(m))
+}
+
+struct Hinge {
+    joint: MultibodyJointHandle,
+    parent: RigidBodyHandle,
+    child: RigidBodyHandle,
+    anchor1: Vec3,
+    anchor2: Vec3,
+}
+
+struct ColliderBox {
+    body: RigidBodyHandle,
+    /// The box in its body's frame.
+    local: Pose,
+    half: Vec3,
+}
+
+/// Physical sanity figures of one instant.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sanity {
+    /// The largest distance between a joint's anchor as seen from its two links (m).
+    pub joint_gap: f64,
+    /// The deepest corner of a collider below the ground (m).
+    pub penetration: f64,
+    /// The fastest link (m/s).
+    pub speed: f64,
+    /// The largest amount by which a hinge angle leaves its range (rad).
+    pub range_excess: f64,
+}
+
+impl Sanity {
+    /// The element-wise maximum.
+    pub fn max(self, o: Sanity) -> Sanity {
+        Sanity {
+            joint_gap: self.joint_gap.max(o.joint_gap),
+            penetration: self.penetration.max(o.penetration),
+            speed: self.speed.max(o.speed),
+            range_excess: self.range_excess.max(o.range_excess),
+        }
+    }
+}
+
+/// A robot on the ground, ready to step.
+pub struct Scene {
+    world: PhysicsWorld,
+    links: Vec<RigidBodyHandle>,
+    hinges: Vec<Hinge>,
+    boxes: Vec<ColliderBox>,
+    kp: f32,
+    kd: f32,
+    range: f32,
+}
+
+impl Scene {
+    /// Builds the world of `layout` under `physics`.
+    pub fn new(layout: &Layout, physics: &PhysicsConfig) -> Scene {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vec3::new(0.0, 0.0, -(physics.gravity as f32));
+        let ip = &mut world.integration_parameters;
+        ip.dt = 1.0 / physics.physics_hz as f32;
+        ip.num_solver_iterations = physics.solver_iterations as usize;
+        ip.num_internal_pgs_iterations = physics.pgs_iterations as usize;
+        ip.max_ccd_substeps = 0;
+        ip.length_unit = 1.0;
+
+        let ground_group =
+            InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And);
+        let robot_filter = match physics.self_collision {
+            SelfCollision::Nonadjacent => Group::GROUP_1 | Group::GROUP_2,
+            SelfCollision::None => Group::GROUP_1,
+        };
+        let robot_group =
+            InteractionGroups::new(Group::GROUP_2, robot_filter, InteractionTestMode::And);
+        let friction = physics.friction as f32;
+
+        let ground = world.bodies.insert(RigidBodyBuilder::fixed());
+        world.colliders.insert_with_parent(
+            ColliderBuilder::cuboid(100.0, 100.0, 1.0)
+                .translation(Vec3::new(0.0, 0.0, -1.0))
+                .friction(friction)
+                .restitution(0.0)
+                .collision_groups(ground_group),
+            ground,
+            &mut world.bodies,
+        );
+
+        let mut links = Vec::with_capacity(layout.links.len());
+        let mut boxes = Vec::new();
+        for link in &layout.links {
+            let body_pose = pose(link.origin, &link.rotation);
+            let inverse = body_pose.inverse();
+            let mut mass = MassProperties::default();
+            for p in &link.parts {
+                mass += part_mass(p, &inverse);
+            }
+            let handle = world.bodies.insert(
+                RigidBodyBuilder::dynamic()
+                    .pose(body_pose)
+                    .additional_mass_properties(mass)
+                    .can_sleep(false)
+                    .ccd_enabled(false),
+            );
+            for p in link.parts.iter().filter(|p| p.collides) {
+                let local = inverse * pose(p.center, &p.rotation);
+                let half = v(p.half_extents);
+                world.colliders.insert_with_parent(
+                    ColliderBuilder::cuboid(half.x, half.y, half.z)
+                        .position(local)
+                        .density(0.0)
+                        .friction(friction)
+                        .restitution(0.0)
+                        .collision_groups(robot_group),
+                    handle,
+                    &mut world.bodies,
+                );
+                boxes.push(ColliderBox {
+                    body: handle,
+                    local,
+                    half,
+                });
+            }
+            links.push(handle);
+        }
+
+        let kp = physics.servo_kp as f32;
+        let kd = physics.servo_kd as f32;
+        let range = physics.joint_range as f32;
+        let mut hinges = Vec::new();
+        for (li, link) in layout.links.iter().enumerate() {
+            let Some(j) = &link.joint else { continue };
+            let parent_pose = pose(
+                layout.links[j.parent].origin,
+                &layout.links[j.parent].rotation,
+            );
+            let child_pose = pose(link.origin, &link.rotation);
+            // The joint frame in the world: x along the hinge axis (rapier frees AngX).
+            let r = &link.rotation;
+            let neg_f = [-r[0][0], -r[0][1], -r[0][2]];
+            let joint_world = rot(&[r[1], neg_f, r[2]]);
+            let anchor = v(j.anchor);
+            let frame1 = Pose::from_parts(
+                parent_pose.inverse_transform_point(anchor),
+                parent_pose.rotation.inverse() * joint_world,
+            );
+            let frame2 = Pose::from_parts(
+                child_pose.inverse_transform_point(anchor),
+                child_pose.rotation.inverse() * joint_world,
+            );
+            let data = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+                .local_frame1(frame1)
+                .local_frame2(frame2)
+                .limits(JointAxis::AngX, [-range, range])
+                .motor_model(JointAxis::AngX, MotorModel::ForceBased)
+                .motor_position(JointAxis::AngX, 0.0, kp, kd)
+                .motor_max_force(JointAxis::AngX, physics.servo_max_torque as f32)
+                .contacts_enabled(false)
+                .build();
+            let handle = world
+                .multibody_joints
+                .insert(links[j.parent], links[li], data, true)
+                .expect("a tree of links forms a valid multibody");
+            hinges.push((
+                j.hinge,
+                Hinge {
+                    joint: handle,
+                    parent: links[j.parent],
+                    child: links[li],
+                    anchor1: frame1.translation,
+                    anchor2: frame2.translation,
+                },
+            ));
+        }
+        hinges.sort_by_key(|(h, _)| *h);
+        Scene {
+            world,
+            links,
+            hinges: hinges.into_iter().map(|(_, h)| h).collect(),
+            boxes,
+            kp,
+            kd,
+            range,
+        }
+    }
+
+    /// The number of hinges.
+    pub fn hinge_count(&self) -> usize {
+        self.hinges.len()
+    }
+
+    /// Sets every hinge's servo target (rad, canonical hinge order), clamped to the range.
+    pub fn set_targets(&mut self, targets: &[f64]) {
+        for (h, &t) in self.hinges.iter().zip(targets) {
+            let t = (t as f32).clamp(-self.range, self.range);
+            if let Some((mb, id)) = self.world.multibody_joints.get_mut(h.joint)
+                && let Some(link) = mb.link_mut(id)
+            {
+                link.joint
+                    .data
+                    .set_motor_position(JointAxis::AngX, t, self.kp, self.kd);
+            }
+        }
+    }
+
+    /// Advances the world by one physics step.
+    pub fn step(&mut self) {
+        self.world.step();
+    }
+
+    /// The core's centre in the world.
+    pub fn core_position(&self) -> [f64; 3] {
+        let t = self.world.bodies[self.links[0]].translation();
+        [f64::from(t.x), f64::from(t.y), f64::from(t.z)]
+    }
+
+    /// The core's heading: the angle of its forward axis in the ground plane (rad).
+    pub fn core_yaw(&self) -> f64 {
+        let f = self.world.bodies[self.links[0]].rotation() * Vec3::X;
+        f64::from(f.y).atan2(f64::from(f.x))
+    }
+
+    /// True while every link's pose and velocity are finite.
+    pub fn is_finite(&self) -> bool {
+        self.links.iter().all(|&h| {
+            let b = &self.world.bodies[h];
+            b.position().is_finite() && b.linvel().is_finite() && b.angvel().is_finite()
+        })
+    }
+
+    /// Each hinge's angle (rad, canonical order).
+    pub fn hinge_angles(&self) -> Vec<f64> {
+        self.hinges
+            .iter()
+            .map(|h| {
+                self.world
+                    .multibody_joints
+                    .get(h.joint)
+                    .and_then(|(mb, id)| mb.link(id))
+                    .map_or(f64::NAN, |l| f64::from(l.joint.coords()[3]))
+            })
+            .collect()
+    }
+
+    /// The sanity figures of the current instant.
+    pub fn sanity(&self) -> Sanity {
+        let bodies = &self.world.bodies;
+        let mut s = Sanity::default();
+        for h in &self.hinges {
+            let a = bodies[h.parent].position().transform_point(h.anchor1);
+            let b = bodies[h.child].position().transform_point(h.anchor2);
+            s.joint_gap = s.joint_gap.max(f64::from((a - b).length()));
+        }
+        for b in &self.boxes {
+            let p = *bodies[b.body].position() * b.local;
+            for i in 0..8 {
+                let sign = |bit: usize| if i & (1 << bit) == 0 { -1.0 } else { 1.0 };
+                let corner = Vec3::new(sign(0) * b.half.x, sign(1) * b.half.y, sign(2) * b.half.z);
+                let z = p.transform_point(corner).z;
+                s.penetration = s.penetration.max(-f64::from(z));
+            }
+        }
+        for &l in &self.links {
+            s.speed = s.speed.max(f64::from(bodies[l].linvel().length()));
+        }
+        let range = f64::from(self.range);
+        for a in self.hinge_angles() {
+            s.range_excess = s.range_excess.max(a.abs() - range);
+        }
+        s
+    }
+}
+
+/// A box's mass properties in its link's frame.
+fn part_mass(p: &Part, link_inverse: &Pose) -> MassProperties {
+    let h = v(p.half_extents);
+    let volume = 8.0 * h.x * h.y * h.z;
+    let local = *link_inverse * pose(p.center, &p.rotation);
+    MassProperties::from_cuboid(p.mass as f32 / volume, h).transform_by(&local)
+}

@@ -1,0 +1,175 @@
+//! One episode: the robot on the ground, its CPG at `control_hz` with zero-order hold between
+//! control steps, the closed-loop steering, physics at `physics_hz`, the core's position
+//! sampled at `sample_hz`. Counts steps, never reads a clock.
+
+use crate::body::tree::BodyTree;
+use crate::config::EvalConfig;
+use crate::controller::cpg::Cpg;
+use crate::genotype::brain::{BrainLayout, LayoutError};
+use crate::scene::Layout;
+use crate::scene::world::{Sanity, Scene};
+use crate::task::{Side, TargetTracker, fitness, steering};
+
+/// A body ready to simulate: its physical layout, its brain layout and its hinges' sides.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    /// The body tree.
+    pub tree: BodyTree,
+    /// The boxes, links and joints.
+    pub layout: Layout,
+    /// Which brain weights it uses.
+    pub brain: BrainLayout,
+    /// Each hinge's side (canonical order), for steering.
+    pub sides: Vec<Side>,
+}
+
+impl Robot {
+    /// Prepares `tree` for simulation under `config`.
+    pub fn new(tree: &BodyTree, config: &EvalConfig) -> Result<Robot, LayoutError> {
+        let layout = Layout::of(tree, config.physics.collision_shapes)?;
+        let brain = BrainLayout::of(tree)?;
+        // At spawn the core is centred above the origin, unrotated: world y is the core
+        // frame's lateral coordinate.
+        let sides = layout.joints().map(|j| Side::of(j.anchor[1])).collect();
+        Ok(Robot {
+            tree: tree.clone(),
+            layout,
+            brain,
+            sides,
+        })
+    }
+
+    /// The number of hinges.
+    pub fn hinges(&self) -> usize {
+        self.sides.len()
+    }
+}
+
+/// One position sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Simulated time (s).
+    pub t: f64,
+    /// The core's centre (m).
+    pub position: [f64; 3],
+    /// The core's heading (rad).
+    pub yaw: f64,
+}
+
+/// What one episode produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// The samples, t = 0 first and the final instant last.
+    pub samples: Vec<Sample>,
+    /// The fitness (0 when invalid).
+    pub fitness: f64,
+    /// Physics steps taken.
+    pub steps: u64,
+    /// True when the state became non-finite.
+    pub invalid: bool,
+    /// The worst sanity figures over every step, when tracked.
+    pub sanity: Option<Sanity>,
+}
+
+/// Options of an episode that do not change its result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Probe {
+    /// Measure the sanity figures after every step (costs time).
+    pub sanity: bool,
+}
+
+/// Simulates `robot` driven by the weight vector `weights` (its brain layout's order).
+pub fn simulate(robot: &Robot, weights: &[f64], config: &EvalConfig, probe: Probe) -> Episode {
+    simulate_with(robot, weights, config, probe, |_, _| {})
+}
+
+/// [`simulate`], calling `observe(step, scene)` after every physics step.
+pub fn simulate_with(
+    robot: &Robot,
+    weights: &[f64],
+    config: &EvalConfig,
+    probe: Probe,
+    mut observe: impl FnMut(u64, &Scene),
+) -> Episode {
+    let physics_hz = u64::from(config.physics.physics_hz);
+    let control_every = physics_hz / u64::from(config.control.control_hz);
+    let sample_every = physics_hz / u64::from(config.task.sample_hz);
+    let total = config.steps();
+    let control_dt = 1.0 / f64::from(config.control.control_hz);
+    let range = config.physics.joint_range;
+
+    let mut scene = Scene::new(&robot.layout, &config.physics);
+    let mut cpg = Cpg::new(&robot.brain, weights, config.control.cpg_initial_state);
+    let mut outputs = vec![0.0; cpg.len()];
+    let mut targets = vec![0.0; cpg.len()];
+    let mut tracker = TargetTracker::new(&config.task);
+    let mut samples = Vec::with_capacity((total / sample_every + 2) as usize);
+    let mut sanity = probe.sanity.then(Sanity::default);
+    let mut invalid = false;
+    let mut steps = 0;
+
+    for step in 0..=total {
+        if step % sample_every == 0 || step == total {
+            if !scene.is_finite() {
+                invalid = true;
+                break;
+            }
+            let position = scene.core_position();
+            samples.push(Sample {
+                t: step as f64 / physics_hz as f64,
+                position,
+                yaw: scene.core_yaw(),
+            });
+            tracker.sample([position[0], position[1]]);
+        }
+        if step == total {
+            break;
+        }
+        if step % control_every == 0 {
+            cpg.outputs(&mut outputs);
+            let p = scene.core_position();
+            let damp = if config.control.steering {
+                tracker.current().and_then(|t| {
+                    steering(
+                        [p[0], p[1]],
+                        tracker.waypoint(),
+                        t,
+                        config.control.steering_power,
+                    )
+                })
+            } else {
+                None
+            };
+            for (i, target) in targets.iter_mut().enumerate() {
+                let g = match damp {
+                    Some((side, g)) if robot.sides[i] == side => g,
+                    _ => 1.0,
+                };
+                *target = outputs[i] * range * g;
+            }
+            scene.set_targets(&targets);
+            cpg.step(control_dt);
+        }
+        scene.step();
+        steps += 1;
+        if let Some(s) = &mut sanity {
+            *s = s.max(scene.sanity());
+        }
+        observe(step, &scene);
+    }
+    let points: Vec<[f64; 2]> = samples
+        .iter()
+        .map(|s| [s.position[0], s.position[1]])
+        .collect();
+    Episode {
+        fitness: if invalid {
+            0.0
+        } else {
+            fitness(&points, &config.task)
+        },
+        samples,
+        steps,
+        invalid,
+        sanity,
+    }
+}

@@ -1,0 +1,158 @@
+//! `coevo eval`: simulate one robot on the task (or run its whole learning job) and report its
+//! fitness, where it ended, the physical sanity figures and what it cost.
+
+use crate::body_inspect::{InspectError, read_tree};
+use crate::robots::random_brain;
+use coevo_common::body::BodyTree;
+use coevo_common::config::EvalConfig;
+use coevo_common::evaluate::{EvalError, evaluate_tree};
+use coevo_common::genotype::brain::{BrainGenotype, LayoutError};
+use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
+use coevo_common::scene::Sanity;
+use coevo_common::simulate::{Episode, Probe, Robot, simulate};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Why `coevo eval` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalCommandError {
+    /// The tree or brain file is unreadable or invalid.
+    #[error(transparent)]
+    Input(#[from] InspectError),
+    /// The evaluation refused the robot.
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+    /// The body cannot be laid out.
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// The trajectory file could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// What to evaluate.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// The body.
+    pub tree: PathBuf,
+    /// A brain genotype file; without one, a random brain from `seed`.
+    pub brain: Option<PathBuf>,
+    /// Seeds the random brain and the learner.
+    pub seed: u64,
+    /// Run the full RevDE job.
+    pub learn: bool,
+    /// Write the 5 Hz samples here.
+    pub trajectory: Option<PathBuf>,
+    /// The evaluation parameters.
+    pub config: EvalConfig,
+}
+
+/// Reads a brain genotype file.
+pub fn read_brain(path: &Path) -> Result<BrainGenotype, InspectError> {
+    let text = std::fs::read_to_string(path).map_err(|source| InspectError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| InspectError::Invalid {
+        path: path.to_path_buf(),
+        message: format!("not a valid brain genotype: {e}"),
+    })
+}
+
+/// The sanity figures as the JSON object of `coevo eval` and `coevo bench`.
+pub fn sanity_json(s: &Sanity) -> Value {
+    json!({
+        "max_joint_gap_m": s.joint_gap,
+        "max_penetration_m": s.penetration,
+        "max_body_speed_mps": s.speed,
+        "max_range_excess_rad": s.range_excess,
+    })
+}
+
+fn thread_seconds() -> f64 {
+    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
+}
+
+/// Writes samples as CSV: t, x, y, z, yaw.
+pub fn write_trajectory(path: &Path, episode: &Episode) -> Result<(), EvalCommandError> {
+    let err = |source| EvalCommandError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(err)?);
+    writeln!(f, "t,x,y,z,yaw").map_err(err)?;
+    for s in &episode.samples {
+        writeln!(
+            f,
+            "{},{},{},{},{}",
+            s.t, s.position[0], s.position[1], s.position[2], s.yaw
+        )
+        .map_err(err)?;
+    }
+    f.flush().map_err(err)
+}
+
+/// Runs `coevo eval`; returns the JSON report.
+pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
+    let tree: BodyTree = read_tree(&options.tree)?;
+    let brain = match &options.brain {
+        Some(p) => read_brain(p)?,
+        None => random_brain(options.seed),
+    };
+    let mut config = options.config.clone();
+    // The module limit binds development only: any valid tree can be simulated.
+    config.develop.max_modules = config.develop.max_modules.max(tree.module_count());
+    config.validate().map_err(EvalError::Config)?;
+    let robot = Robot::new(&tree, &config)?;
+
+    let start = thread_seconds();
+    let (weights, pre_fitness, simulations, steps, learned) = if options.learn {
+        let learn_seed = derive_seed(
+            Seed(options.seed),
+            StreamId {
+                purpose: Purpose::Learning,
+                generation: 0,
+                individual: 0,
+            },
+        );
+        let r = evaluate_tree(&tree, &brain, &config, learn_seed, true)?;
+        (
+            r.learned_weights,
+            r.pre_fitness,
+            r.simulations,
+            r.physics_steps,
+            true,
+        )
+    } else {
+        let w = robot.brain.extract(&brain);
+        let e = simulate(&robot, &w, &config, Probe::default());
+        let f = e.fitness;
+        (w, f, u64::from(robot.hinges() > 0), e.steps, false)
+    };
+    let cpu_seconds = thread_seconds() - start;
+    // Replay the (learned) weights with the sanity probe on, outside the timing.
+    let episode = simulate(&robot, &weights, &config, Probe { sanity: true });
+    if let Some(path) = &options.trajectory {
+        write_trajectory(path, &episode)?;
+    }
+    let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
+    Ok(json!({
+        "fitness": episode.fitness,
+        "pre_fitness": pre_fitness,
+        "learned": learned,
+        "invalid": episode.invalid,
+        "final_position": last,
+        "sanity": sanity_json(&episode.sanity.unwrap_or_default()),
+        "simulations": simulations,
+        "steps": steps,
+        "cpu_seconds": cpu_seconds,
+        "hinges": robot.hinges(),
+        "weights": weights,
+    }))
+}
