@@ -29,6 +29,11 @@ pub struct PhysicsConfig {
     pub pgs_iterations: u32,
     /// Which boxes are colliders.
     pub collision_shapes: CollisionShapes,
+    /// How far apart two shapes may be for the solver to see a (speculative) contact (m).
+    /// rapier's default, 0.02, is the default here: 0.005 costs a quarter fewer instructions
+    /// on the "+" robot but lets the 25-module salamander sink 16 mm (0.01: 11 mm), beyond the
+    /// 5 mm sanity bound.
+    pub contact_prediction_m: f64,
     /// Whether non-adjacent robot parts collide.
     pub self_collision: SelfCollision,
     /// Friction of the ground and of robot parts.
@@ -52,6 +57,7 @@ impl Default for PhysicsConfig {
             solver_iterations: 1,
             pgs_iterations: 6,
             collision_shapes: CollisionShapes::Plate,
+            contact_prediction_m: 0.02,
             self_collision: SelfCollision::Nonadjacent,
             friction: 1.0,
             servo_kp: 1.0,
@@ -168,6 +174,12 @@ impl EvalConfig {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         check(nonneg(p.friction), "physics.friction", p.friction, ">= 0")?;
+        check(
+            pos(p.contact_prediction_m) && p.contact_prediction_m <= 0.1,
+            "physics.contact_prediction_m",
+            p.contact_prediction_m,
+            "(0, 0.1]",
+        )?;
         check(nonneg(p.servo_kp), "physics.servo_kp", p.servo_kp, ">= 0")?;
         check(nonneg(p.servo_kd), "physics.servo_kd", p.servo_kd, ">= 0")?;
         check(

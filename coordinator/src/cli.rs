@@ -62,7 +62,7 @@ pub struct BenchArgs {
     pub json: bool,
     /// Robots to time: plus10 (the headline robot), plus8, random-N (the random-query body
     /// of seed N).
-    #[arg(long, value_delimiter = ',', default_values_t = ["plus10".to_string(), "plus8".to_string(), "random-1".to_string(), "random-2".to_string(), "random-3".to_string()])]
+    #[arg(long, value_delimiter = ',', default_values_t = ["plus10".to_string(), "plus8".to_string(), "random-2".to_string(), "random-3".to_string(), "random-6".to_string()])]
     pub robots: Vec<String>,
     /// Timed simulations per robot (the median is reported).
     #[arg(long, default_value_t = 5)]

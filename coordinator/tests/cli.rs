@@ -193,10 +193,197 @@ fn every_command_explains_itself() {
         vec!["body", "ted", "--help"],
         vec!["body", "random", "--help"],
         vec!["body", "develop", "--help"],
+        vec!["body", "mjcf", "--help"],
+        vec!["eval", "--help"],
+        vec!["bench", "--help"],
     ] {
         let out = coevo(&args);
         assert!(out.status.success(), "{args:?}");
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(text.contains("Usage: coevo"), "{args:?}: {text}");
     }
+}
+
+fn plus10(dir: &Path) -> PathBuf {
+    let body = reference_bodies()
+        .into_iter()
+        .find(|b| b["name"] == "plus_4_limbs_plus_extra_hinge_10mod")
+        .unwrap();
+    write(dir, "plus10.json", &body["tree"])
+}
+
+#[test]
+fn eval_reports_fitness_position_sanity_and_cost() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = plus10(dir.path());
+    let csv = dir.path().join("t.csv");
+    let out = ok_json(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--seed",
+        "1",
+        "--sim-seconds",
+        "10",
+        "--json",
+        "--trajectory",
+        csv.to_str().unwrap(),
+    ]);
+    for key in [
+        "fitness",
+        "final_position",
+        "sanity",
+        "simulations",
+        "steps",
+        "cpu_seconds",
+    ] {
+        assert!(out.get(key).is_some(), "missing {key}: {out}");
+    }
+    for key in ["max_joint_gap_m", "max_penetration_m", "max_body_speed_mps"] {
+        assert!(out["sanity"][key].as_f64().unwrap() >= 0.0, "{key}");
+    }
+    assert_eq!(out["simulations"], 1);
+    assert_eq!(out["steps"], 450);
+    assert_eq!(out["final_position"].as_array().unwrap().len(), 3);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "t,x,y,z,yaw");
+    assert_eq!(lines.len(), 1 + 51, "samples at t = 0, 0.2, ..., 10");
+    // The same run twice gives the same numbers.
+    let again = ok_json(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--seed",
+        "1",
+        "--sim-seconds",
+        "10",
+        "--json",
+    ]);
+    assert_eq!(again["fitness"], out["fitness"]);
+    // Text output names the figures.
+    let text = coevo(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--sim-seconds",
+        "2",
+    ]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    for word in [
+        "fitness",
+        "final position",
+        "sanity",
+        "simulations",
+        "CPU seconds",
+    ] {
+        assert!(text.contains(word), "{text}");
+    }
+}
+
+#[test]
+fn eval_learn_runs_the_learning_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = plus10(dir.path());
+    let out = ok_json(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--learn",
+        "--revde-iterations",
+        "1",
+        "--sim-seconds",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(out["simulations"], 40);
+    assert!(out["fitness"].as_f64().unwrap() >= out["pre_fitness"].as_f64().unwrap());
+}
+
+#[test]
+fn bench_reports_the_speed_keys() {
+    let out = ok_json(&[
+        "bench",
+        "--json",
+        "--runs",
+        "1",
+        "--robots",
+        "plus10,random-3",
+        "--sim-seconds",
+        "2",
+        "--revde-iterations",
+        "0",
+    ]);
+    for key in [
+        "robot",
+        "sim_seconds",
+        "physics_hz",
+        "solver_iterations",
+        "runs",
+        "cpu_seconds_median",
+        "realtime_factor_median",
+        "us_per_step_median",
+        "sanity",
+        "bodies",
+        "learning_job",
+    ] {
+        assert!(out.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(out["robot"], "plus10");
+    assert_eq!(out["bodies"].as_array().unwrap().len(), 2);
+    assert_eq!(out["learning_job"]["simulations"], 10);
+    assert!(out["realtime_factor_median"].as_f64().unwrap() > 0.0);
+    fails_with(
+        &["bench", "--robots", "wheelbarrow"],
+        "unknown robot `wheelbarrow`",
+    );
+}
+
+#[test]
+fn mjcf_prints_a_mujoco_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = coevo(&["body", "mjcf", plus10(dir.path()).to_str().unwrap()]);
+    assert!(out.status.success());
+    let xml = String::from_utf8_lossy(&out.stdout);
+    assert!(xml.starts_with("<mujoco"));
+    assert_eq!(xml.matches("type=\"hinge\"").count(), 5);
+    assert_eq!(xml.matches("<position ").count(), 5);
+}
+
+#[test]
+fn eval_refuses_bad_robots_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    fails_with(
+        &["eval", "--tree", "/no/tree.json"],
+        "cannot read /no/tree.json",
+    );
+    // 11 hinges in a row leave the 21 x 21 brain grid.
+    let mut t = serde_json::json!({"type": "hinge"});
+    for _ in 0..10 {
+        t = serde_json::json!({"type": "hinge", "children": {"attachment": t}});
+    }
+    let snake = write(
+        dir.path(),
+        "snake.json",
+        &serde_json::json!({"type": "core", "children": {"front": t}}),
+    );
+    fails_with(
+        &["eval", "--tree", snake.to_str().unwrap()],
+        "outside the brain grid",
+    );
+    let brain = write(
+        dir.path(),
+        "brain.json",
+        &serde_json::json!({"format": 1, "rows": 440, "slots": 14, "weights": []}),
+    );
+    fails_with(
+        &[
+            "eval",
+            "--tree",
+            plus10(dir.path()).to_str().unwrap(),
+            "--brain",
+            brain.to_str().unwrap(),
+        ],
+        "not a valid brain genotype",
+    );
 }

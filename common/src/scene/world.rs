@@ -85,6 +85,7 @@ impl Scene {
         ip.num_internal_pgs_iterations = physics.pgs_iterations as usize;
         ip.max_ccd_substeps = 0;
         ip.length_unit = 1.0;
+        ip.normalized_prediction_distance = physics.contact_prediction_m as f32;
 
         let ground_group =
             InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And);

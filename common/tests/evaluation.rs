@@ -1,0 +1,189 @@
+//! One evaluation job end to end: determinism (twice, in two threads at once), the golden
+//! fixture that pins the science's exact bits, invalid input, and the MJCF export.
+
+use coevo_common::SCIENCE_VERSION;
+use coevo_common::body::BodyTree;
+use coevo_common::config::EvalConfig;
+use coevo_common::develop::QueryMechanism;
+use coevo_common::evaluate::{EvalError, Job, JobResult, evaluate, evaluate_tree};
+use coevo_common::genotype::BodyGenotype;
+use coevo_common::genotype::brain::BrainGenotype;
+use coevo_common::genotype::cppn::{CppnMutationConfig, InnovationTracker};
+use coevo_common::mjcf::to_mjcf;
+use coevo_common::rng::{Purpose, Seed, StreamId, stream};
+use coevo_common::scene::{CollisionShapes, Layout};
+
+/// A small job: the first random genotype of seed 3 with at least two hinges under BFS, 5 s
+/// episodes, one RevDE iteration (40 simulations).
+fn small_job() -> Job {
+    let mut tracker = InnovationTracker::new();
+    let mut config = EvalConfig::default();
+    config.task.sim_seconds = 5.0;
+    config.learning.iterations = 1;
+    for individual in 0.. {
+        let id = |purpose| StreamId {
+            purpose,
+            generation: 0,
+            individual,
+        };
+        let body = BodyGenotype::random(
+            &mut tracker,
+            &CppnMutationConfig::default(),
+            &mut stream(Seed(3), id(Purpose::InitialBody)),
+        );
+        let tree = coevo_common::develop::develop(&body, QueryMechanism::Bfs, &config.develop);
+        if coevo_common::measures::measure(&tree, 10).unwrap().h >= 2 {
+            return Job {
+                body,
+                brain: BrainGenotype::random(&mut stream(Seed(3), id(Purpose::InitialBrain))),
+                query: QueryMechanism::Bfs,
+                config,
+                seed: 99,
+                learn: true,
+            };
+        }
+    }
+    unreachable!()
+}
+
+fn bits(r: &JobResult) -> (u64, u64, Vec<u64>) {
+    (
+        r.pre_fitness.to_bits(),
+        r.post_fitness.to_bits(),
+        r.learned_weights.iter().map(|w| w.to_bits()).collect(),
+    )
+}
+
+#[test]
+fn the_same_job_gives_the_same_bits_twice_and_in_two_threads() {
+    let job = small_job();
+    let a = evaluate(&job).unwrap();
+    let b = evaluate(&job).unwrap();
+    assert_eq!(a, b);
+    let (x, y) = std::thread::scope(|s| {
+        let x = s.spawn(|| evaluate(&job).unwrap());
+        let y = s.spawn(|| evaluate(&job).unwrap());
+        (x.join().unwrap(), y.join().unwrap())
+    });
+    assert_eq!(bits(&x), bits(&a));
+    assert_eq!(bits(&y), bits(&a));
+    assert_eq!(a.simulations, 40);
+    assert_eq!(a.physics_steps, 40 * 225);
+    assert_eq!(a.learning_curve.len(), 2);
+    assert!(a.post_fitness >= a.pre_fitness);
+    assert_eq!(a.science_version, SCIENCE_VERSION);
+}
+
+#[test]
+fn the_job_round_trips_through_json() {
+    let job = small_job();
+    let text = serde_json::to_string(&job).unwrap();
+    let back: Job = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, job);
+}
+
+/// Pins the exact result of one job. If this fails after a change that was meant to alter the
+/// science, bump SCIENCE_VERSION and update the numbers; otherwise the change is a bug.
+#[test]
+fn golden_job() {
+    let r = evaluate(&small_job()).unwrap();
+    let (pre, post, weights) = bits(&r);
+    let digest = weights.iter().fold(0u64, |h, w| h.rotate_left(7) ^ w);
+    assert_eq!(SCIENCE_VERSION, 1);
+    assert_eq!(pre, GOLDEN_PRE, "pre-learning fitness {}", r.pre_fitness);
+    assert_eq!(
+        post, GOLDEN_POST,
+        "post-learning fitness {}",
+        r.post_fitness
+    );
+    assert_eq!(digest, GOLDEN_WEIGHTS);
+}
+
+const GOLDEN_PRE: u64 = 0xbf80eaec3243d16e;
+const GOLDEN_POST: u64 = 0x3f947f55806a690a;
+const GOLDEN_WEIGHTS: u64 = 0x3afd80f0e49e9957;
+
+#[test]
+fn invalid_jobs_get_clear_errors() {
+    // A corrupt genome never becomes a job.
+    let job = small_job();
+    let mut value = serde_json::to_value(&job).unwrap();
+    value["body"]["cppn"]["links"][0]["to"] = serde_json::json!(0);
+    let e = serde_json::from_value::<Job>(value).unwrap_err();
+    assert!(e.to_string().contains("enters an input"), "{e}");
+    let mut value = serde_json::to_value(&job).unwrap();
+    value["brain"]["weights"] = serde_json::json!([1.0]);
+    assert!(serde_json::from_value::<Job>(value).is_err());
+
+    // A tree over the limit.
+    let big = BodyTree::from_json_str(
+        r#"{"type":"core","children":{"front":{"type":"hinge","children":{"attachment":{"type":"hinge","children":{"attachment":{"type":"hinge"}}}}}}}"#,
+    )
+    .unwrap();
+    let mut config = EvalConfig::default();
+    config.develop.max_modules = 3;
+    let e = evaluate_tree(&big, &BrainGenotype::zeros(), &config, 0, false).unwrap_err();
+    assert_eq!(
+        e,
+        EvalError::TooManyModules {
+            modules: 4,
+            limit: 3
+        }
+    );
+    assert!(e.to_string().contains("4 modules, over the limit of 3"));
+
+    // A bad configuration names its key.
+    let mut job = small_job();
+    job.config.physics.physics_hz = 44;
+    let e = evaluate(&job).unwrap_err();
+    assert!(e.to_string().contains("control.control_hz"), "{e}");
+}
+
+#[test]
+fn mjcf_export_carries_the_bodies_joints_and_mass() {
+    for json in [
+        r#"{"type":"core","children":{"front":{"type":"hinge","children":{"attachment":{"type":"brick","children":{"front":{"type":"hinge","rotation":1}}}}},"left":{"type":"hinge","children":{"attachment":{"type":"brick"}}}}}"#,
+        r#"{"type":"core","children":{"back":{"type":"brick","children":{"left":{"type":"hinge","rotation":1,"children":{"attachment":{"type":"brick","children":{"right":{"type":"hinge"}}}}}}}}}"#,
+    ] {
+        let tree = BodyTree::from_json_str(json).unwrap();
+        for shapes in [CollisionShapes::Plate, CollisionShapes::Full] {
+            let layout = Layout::of(&tree, shapes).unwrap();
+            let xml = to_mjcf(&tree, shapes, &EvalConfig::default().physics).unwrap();
+            let doc = roxmltree::Document::parse(&xml).expect("well-formed XML");
+            let count = |tag: &str| doc.descendants().filter(|n| n.has_tag_name(tag)).count();
+            assert_eq!(count("body"), layout.links.len());
+            assert_eq!(count("freejoint"), 1);
+            let hinges = doc
+                .descendants()
+                .filter(|n| n.has_tag_name("joint") && n.attribute("type") == Some("hinge"))
+                .count();
+            assert_eq!(hinges, layout.hinge_links.len());
+            assert_eq!(count("position"), hinges);
+            let mass: f64 = doc
+                .descendants()
+                .filter_map(|n| n.attribute("mass"))
+                .map(|m| m.parse::<f64>().unwrap())
+                .sum();
+            assert!(
+                (mass - layout.mass()).abs() < 1e-12,
+                "{mass} vs {}",
+                layout.mass()
+            );
+            let floor = doc
+                .descendants()
+                .find(|n| n.attribute("name") == Some("floor"));
+            assert_eq!(floor.and_then(|f| f.attribute("type")), Some("plane"));
+            let non_colliding = doc
+                .descendants()
+                .filter(|n| n.attribute("contype") == Some("0"))
+                .count();
+            let expected = layout
+                .links
+                .iter()
+                .flat_map(|l| &l.parts)
+                .filter(|p| !p.collides)
+                .count();
+            assert_eq!(non_colliding, expected);
+        }
+    }
+}
