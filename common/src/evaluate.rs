@@ -174,3 +174,27 @@ pub fn evaluate_tree(
         .collect();
     Ok(result)
 }
+
+/// The result recorded for a job that could not be evaluated: the developed body and its
+/// measures, fitness 0, flagged invalid, no simulation.
+pub fn placeholder(job: &Job) -> JobResult {
+    let tree = develop(&job.body, job.query, &job.config.develop);
+    let measures = crate::measures::traits::measure_placed(
+        &crate::body::grid::place(&tree).unwrap_or_default(),
+        job.config.develop.max_modules,
+    );
+    JobResult {
+        tree,
+        measures,
+        pre_fitness: 0.0,
+        post_fitness: 0.0,
+        learned_weights: Vec::new(),
+        learned_brain: job.brain.clone(),
+        learning_curve: Vec::new(),
+        simulations: 0,
+        physics_steps: 0,
+        invalid: true,
+        invalid_simulations: 0,
+        science_version: SCIENCE_VERSION,
+    }
+}

@@ -20,6 +20,7 @@ pub mod config;
 pub mod controller;
 pub mod develop;
 pub mod evaluate;
+pub mod evolve;
 pub mod genotype;
 pub mod learn;
 pub mod measures;

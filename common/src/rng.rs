@@ -43,6 +43,8 @@ pub enum Purpose {
     Survivors = 8,
     /// Anything a test or a tool draws (never used by an experiment).
     Tooling = 9,
+    /// The seeds of a study's runs.
+    RunSeed = 10,
 }
 
 /// Identifies one random stream of a run.

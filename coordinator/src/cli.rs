@@ -26,6 +26,126 @@ pub enum Command {
     /// Measure simulation speed (simulated seconds per CPU second) and sanity on reference
     /// robots, and the cost of one full learning job.
     Bench(BenchArgs),
+    /// Run one evolutionary experiment on this machine, storing everything in SQLite.
+    Run(RunArgs),
+    /// Run the paper's design: query {bfs, random} x system {lamarckian, darwinian} x --runs
+    /// repetitions, each with its frozen-body control, in one database.
+    Study(StudyArgs),
+    /// Export stored results.
+    #[command(subcommand)]
+    Export(ExportCommand),
+}
+
+/// Which configuration to start from, and what to override (not with --resume: a resumed
+/// experiment keeps its stored configuration).
+#[derive(Debug, Clone, Args)]
+pub struct ConfigArgs {
+    /// The starting configuration: paper (the paper's numbers), quick (about 10 minutes of
+    /// 2 cores for a run), smoke (seconds, for tests).
+    #[arg(long, default_value = "paper", conflicts_with = "resume")]
+    pub preset: String,
+    /// A TOML file laid over the preset (any key of the configuration).
+    #[arg(long, conflicts_with = "resume")]
+    pub config: Option<PathBuf>,
+    /// The seed.
+    #[arg(long, conflicts_with = "resume")]
+    pub seed: Option<u64>,
+}
+
+/// Where and how to run.
+#[derive(Debug, Clone, Args)]
+pub struct ExecutionArgs {
+    /// Evaluation threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue the experiment stored in --db (after a crash or a kill).
+    #[arg(long)]
+    pub resume: bool,
+    /// Print nothing but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `coevo run`
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Configuration.
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// The query mechanism.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub query: Option<QueryArg>,
+    /// The evolution system.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub system: Option<SystemArg>,
+    /// Evolving bodies, or the frozen-body control.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    pub body: Option<BodyArg>,
+    /// The SQLite database to write (or, with --resume, to continue).
+    #[arg(long, default_value = "coevo.sqlite")]
+    pub db: PathBuf,
+    /// Execution.
+    #[command(flatten)]
+    pub execution: ExecutionArgs,
+}
+
+/// `coevo study`
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// Configuration (its query, system and body are set per run).
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Repetitions of each condition.
+    #[arg(long, default_value_t = 10, conflicts_with = "resume")]
+    pub runs: u32,
+    /// The SQLite database to write (or, with --resume, to continue).
+    #[arg(long, default_value = "coevo-study.sqlite")]
+    pub db: PathBuf,
+    /// Execution.
+    #[command(flatten)]
+    pub execution: ExecutionArgs,
+}
+
+/// `coevo export ...`
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// One row per individual: run, condition, generation, id, parents, pre/post fitness,
+    /// invalid flag, measures; ordered by run and id, floats exact.
+    Individuals {
+        /// The database.
+        #[arg(long)]
+        db: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = FormatArg::Csv)]
+        format: FormatArg,
+    },
+}
+
+/// An export format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FormatArg {
+    /// CSV with a header.
+    Csv,
+    /// JSON lines.
+    Jsonl,
+}
+
+/// An evolution system on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SystemArg {
+    /// Learned weights are inherited.
+    Lamarckian,
+    /// Inherited weights only.
+    Darwinian,
+}
+
+/// A body mode on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BodyArg {
+    /// Bodies evolve.
+    Evolving,
+    /// Bodies never change (the morphological-intelligence control).
+    Frozen,
 }
 
 /// `coevo eval`

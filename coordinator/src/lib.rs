@@ -11,10 +11,20 @@
 //! * [`robot_eval`]: `coevo eval`: simulate (or learn) one robot and report it.
 //! * [`bench`]: `coevo bench`: simulation speed and sanity on reference robots.
 //! * [`robots`]: named reference robots and seeded random bodies and brains.
+//! * [`experiment`]: experiment configs and presets, the pure EA, the driver of runs.
+//! * [`evaluator`]: what runs a batch of jobs (a local thread pool).
+//! * [`storage`]: SQLite, the only code that touches the database.
+//! * [`progress`]: the progress bar or log lines.
+//! * [`export`]: `coevo export individuals`.
 
 pub mod bench;
 pub mod body_inspect;
 pub mod cli;
+pub mod evaluator;
+pub mod experiment;
+pub mod export;
 pub mod json_output;
+pub mod progress;
 pub mod robot_eval;
 pub mod robots;
+pub mod storage;

@@ -1,11 +1,21 @@
 //! `coevo`: parses the command line, runs the library, prints the result or a one-line error.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Parser;
+use coevo_common::evolve::{BodyMode, System};
 use coevo_common::scene::CollisionShapes;
-use coevo_coordinator::cli::{BodyCommand, Cli, CollisionArg, Command};
-use coevo_coordinator::{bench, body_inspect, json_output, robot_eval};
+use coevo_coordinator::cli::{
+    BodyArg, BodyCommand, Cli, CollisionArg, Command, ConfigArgs, ExecutionArgs, ExportCommand,
+    FormatArg, SystemArg,
+};
+use coevo_coordinator::evaluator::LocalEvaluator;
+use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_coordinator::experiment::{driver, study_plan};
+use coevo_coordinator::progress::{Progress, ProgressMode};
+use coevo_coordinator::storage::Store;
+use coevo_coordinator::{bench, body_inspect, export, json_output, robot_eval};
 use std::io::Write;
+use std::path::Path;
 
 fn print_json(value: &serde_json::Value) -> Result<()> {
     let mut out = std::io::stdout().lock();
@@ -68,6 +78,48 @@ fn run(cli: Cli) -> Result<()> {
                 Ok(())
             }
         }
+        Command::Run(args) => {
+            let overrides = |c: &mut ExperimentConfig| {
+                if let Some(q) = args.query {
+                    c.query = q.into();
+                }
+                if let Some(s) = args.system {
+                    c.system = match s {
+                        SystemArg::Lamarckian => System::Lamarckian,
+                        SystemArg::Darwinian => System::Darwinian,
+                    };
+                }
+                if let Some(b) = args.body {
+                    c.body = match b {
+                        BodyArg::Evolving => BodyMode::Evolving,
+                        BodyArg::Frozen => BodyMode::Frozen,
+                    };
+                }
+            };
+            experiment_command(&args.config, &args.execution, &args.db, |base| {
+                let mut c = base;
+                overrides(&mut c);
+                c.validate()?;
+                Ok(vec![(0, c)])
+            })
+        }
+        Command::Study(args) => {
+            let runs = args.runs;
+            experiment_command(&args.config, &args.execution, &args.db, |base| {
+                let seed = base.seed;
+                Ok(study_plan(&base, runs, seed))
+            })
+        }
+        Command::Export(ExportCommand::Individuals { db, format }) => {
+            let store = Store::open(&db)?;
+            let format = match format {
+                FormatArg::Csv => export::Format::Csv,
+                FormatArg::Jsonl => export::Format::Jsonl,
+            };
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            export::individuals(&store, format, &mut out)?;
+            Ok(())
+        }
         Command::Bench(args) => {
             let report = bench::run(&bench::BenchOptions {
                 robots: args.robots,
@@ -83,6 +135,66 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
     }
+}
+
+/// Creates (or, with --resume, opens) the database, then drives every run to its end.
+fn experiment_command(
+    config: &ConfigArgs,
+    execution: &ExecutionArgs,
+    db: &Path,
+    plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
+) -> Result<()> {
+    let store = if execution.resume {
+        Store::open(db)?
+    } else {
+        let preset: Preset = config.preset.parse().map_err(anyhow::Error::msg)?;
+        let mut base = match &config.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                ExperimentConfig::from_toml(preset, &text)
+                    .with_context(|| format!("{}", path.display()))?
+            }
+            None => preset.config(),
+        };
+        if let Some(seed) = config.seed {
+            base.seed = seed;
+        }
+        let runs = plan(base)?;
+        let store = Store::create(db)?;
+        for (repetition, c) in &runs {
+            store.add_run(*repetition, c)?;
+        }
+        store
+    };
+    let threads = execution
+        .threads
+        .unwrap_or_else(LocalEvaluator::available_threads);
+    let (total, stored) = driver::job_counts(&store)?;
+    let mut progress = Progress::new(ProgressMode::detect(execution.quiet), total, stored);
+    tracing::info!(db = %db.display(), threads, total, stored, "starting");
+    let summary = driver::drive(&store, &LocalEvaluator::new(threads), &mut progress)?;
+    if !execution.quiet {
+        println!(
+            "done: {} run(s), {} individuals evaluated now ({} stored before), {} simulations; results in {}",
+            summary.runs,
+            summary.evaluated,
+            stored,
+            summary.simulations,
+            db.display()
+        );
+        println!(
+            "wall time {:.1} s, of which {:.3} s ({:.2}%) outside evaluation (candidates, storage, selection, progress)",
+            summary.wall_seconds,
+            summary.overhead_seconds,
+            100.0 * summary.overhead_seconds / summary.wall_seconds.max(1e-9)
+        );
+        println!(
+            "export them with: coevo export individuals --db {} --format csv",
+            db.display()
+        );
+    }
+    Ok(())
 }
 
 fn print_eval(r: &serde_json::Value) {
@@ -142,6 +254,13 @@ fn print_bench(r: &serde_json::Value) {
 
 fn main() {
     let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
     if let Err(e) = run(cli) {
         // One line: the error and its causes.
         eprintln!("error: {e:#}");

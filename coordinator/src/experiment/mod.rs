@@ -1,0 +1,59 @@
+//! Experiments: their configuration and presets ([`config`]), the pure evolutionary algorithm
+//! ([`ea`]), and the driver that runs one or many runs against an evaluator and storage
+//! ([`driver`]). A single run and the paper's whole study are both a list of runs in one
+//! database.
+
+pub mod config;
+pub mod driver;
+pub mod ea;
+
+use coevo_common::develop::QueryMechanism;
+use coevo_common::evolve::{BodyMode, System};
+use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
+use config::ExperimentConfig;
+
+/// The name of an evolution system.
+pub fn system_name(s: System) -> &'static str {
+    match s {
+        System::Lamarckian => "lamarckian",
+        System::Darwinian => "darwinian",
+    }
+}
+
+/// The name of a body mode.
+pub fn body_name(b: BodyMode) -> &'static str {
+    match b {
+        BodyMode::Evolving => "evolving",
+        BodyMode::Frozen => "frozen",
+    }
+}
+
+/// The runs of the paper's design: query {bfs, random} x system {lamarckian, darwinian} x
+/// `runs` repetitions, each with its frozen-body control. Repetition r of every condition (and
+/// its control) shares one seed, derived from the study seed: the conditions start from the
+/// same genotypes, and each control from exactly its run's initial robots.
+pub fn study_plan(base: &ExperimentConfig, runs: u32, seed: u64) -> Vec<(u32, ExperimentConfig)> {
+    let mut out = Vec::new();
+    for query in QueryMechanism::ALL {
+        for system in [System::Lamarckian, System::Darwinian] {
+            for body in [BodyMode::Evolving, BodyMode::Frozen] {
+                for r in 0..runs {
+                    let mut c = base.clone();
+                    c.query = query;
+                    c.system = system;
+                    c.body = body;
+                    c.seed = derive_seed(
+                        Seed(seed),
+                        StreamId {
+                            purpose: Purpose::RunSeed,
+                            generation: 0,
+                            individual: u64::from(r),
+                        },
+                    );
+                    out.push((r, c));
+                }
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,65 @@
+//! The database schema and its migrations, keyed on `PRAGMA user_version`; a coevo database
+//! is marked with `PRAGMA application_id`.
+
+use rusqlite::Connection;
+
+/// Marks a coevo database ("COEV").
+pub const APPLICATION_ID: i64 = 0x434F_4556;
+
+/// Migrations: entry k takes a database from version k to k + 1.
+const MIGRATIONS: &[&str] = &[
+    // 0 -> 1: the first schema.
+    "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+     CREATE TABLE runs (
+        run_id INTEGER PRIMARY KEY,
+        query TEXT NOT NULL,
+        system TEXT NOT NULL,
+        body TEXT NOT NULL,
+        repetition INTEGER NOT NULL,
+        seed INTEGER NOT NULL,
+        config TEXT NOT NULL
+     );
+     CREATE TABLE individuals (
+        run_id INTEGER NOT NULL REFERENCES runs(run_id),
+        id INTEGER NOT NULL,
+        generation INTEGER NOT NULL,
+        parent1 INTEGER,
+        parent2 INTEGER,
+        body TEXT NOT NULL,
+        tree TEXT NOT NULL,
+        brain BLOB NOT NULL,
+        learned_weights TEXT NOT NULL,
+        pre_fitness REAL NOT NULL,
+        post_fitness REAL NOT NULL,
+        learning_curve TEXT NOT NULL,
+        measures TEXT NOT NULL,
+        invalid INTEGER NOT NULL,
+        invalid_simulations INTEGER NOT NULL,
+        simulations INTEGER NOT NULL,
+        physics_steps INTEGER NOT NULL,
+        science_version INTEGER NOT NULL,
+        error TEXT,
+        PRIMARY KEY (run_id, id)
+     );
+     CREATE TABLE generations (
+        run_id INTEGER NOT NULL REFERENCES runs(run_id),
+        generation INTEGER NOT NULL,
+        population TEXT NOT NULL,
+        tracker TEXT NOT NULL,
+        PRIMARY KEY (run_id, generation)
+     );",
+];
+
+/// The schema version this build writes.
+pub const SCHEMA_VERSION: i64 = MIGRATIONS.len() as i64;
+
+/// Brings a database (new, or of an older version) to [`SCHEMA_VERSION`], in one transaction.
+pub fn migrate(conn: &mut Connection, from: i64) -> rusqlite::Result<()> {
+    let tx = conn.transaction()?;
+    for sql in &MIGRATIONS[from as usize..] {
+        tx.execute_batch(sql)?;
+    }
+    tx.pragma_update(None, "application_id", APPLICATION_ID)?;
+    tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
+    tx.commit()
+}

@@ -1,0 +1,279 @@
+//! Experiments end to end with the real binary: results do not depend on the thread count,
+//! a run killed with `kill -9` resumes to the same results, a study completes, and a corrupt
+//! or foreign database is refused without being modified.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn coevo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_coevo"))
+}
+
+fn run_ok(args: &[&str]) -> String {
+    let out = coevo().args(args).output().expect("run coevo");
+    assert!(
+        out.status.success(),
+        "coevo {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn export(db: &Path) -> String {
+    run_ok(&[
+        "export",
+        "individuals",
+        "--db",
+        db.to_str().unwrap(),
+        "--format",
+        "csv",
+    ])
+}
+
+fn smoke(db: &Path, threads: &str) {
+    run_ok(&[
+        "run",
+        "--preset",
+        "smoke",
+        "--seed",
+        "7",
+        "--threads",
+        threads,
+        "--db",
+        db.to_str().unwrap(),
+        "--quiet",
+    ]);
+}
+
+fn db(dir: &tempfile::TempDir, name: &str) -> PathBuf {
+    dir.path().join(name)
+}
+
+#[test]
+fn thread_count_does_not_change_the_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (db(&dir, "a.sqlite"), db(&dir, "b.sqlite"));
+    smoke(&a, "1");
+    smoke(&b, "2");
+    let (ea, eb) = (export(&a), export(&b));
+    assert_eq!(ea, eb);
+    // 6 + 3 + 3 individuals and a header.
+    assert_eq!(ea.lines().count(), 13);
+    assert!(ea.starts_with("run,query,system,body,repetition,seed,generation,id,parent1,parent2,pre_fitness,post_fitness,invalid"));
+    // JSON lines too.
+    let jsonl = run_ok(&[
+        "export",
+        "individuals",
+        "--db",
+        a.to_str().unwrap(),
+        "--format",
+        "jsonl",
+    ]);
+    assert_eq!(jsonl.lines().count(), 12);
+    let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
+    assert_eq!(first["generation"], 0);
+    // A database that holds a run is not overwritten.
+    let out = coevo()
+        .args([
+            "run",
+            "--preset",
+            "smoke",
+            "--db",
+            a.to_str().unwrap(),
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("already holds an experiment"));
+}
+
+/// Individuals stored so far, read through the export (0 while the database is not there).
+fn stored(db: &Path) -> usize {
+    match coevo()
+        .args(["export", "individuals", "--db", db.to_str().unwrap()])
+        .output()
+    {
+        Ok(out) if out.status.success() => String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .count()
+            .saturating_sub(1),
+        _ => 0,
+    }
+}
+
+#[test]
+fn a_run_killed_with_sigkill_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = db(&dir, "ref.sqlite");
+    smoke(&reference, "2");
+    let c = db(&dir, "c.sqlite");
+    let mut child = coevo()
+        .args([
+            "run",
+            "--preset",
+            "smoke",
+            "--seed",
+            "7",
+            "--threads",
+            "1",
+            "--db",
+            c.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once some, but not all, individuals are stored.
+    let start = Instant::now();
+    while stored(&c) < 3 && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let at_kill = stored(&c);
+    assert!(at_kill >= 3, "nothing was stored before the kill");
+    assert!(
+        at_kill < 12,
+        "the run finished before the kill; make the test run longer"
+    );
+    run_ok(&[
+        "run",
+        "--resume",
+        "--db",
+        c.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--quiet",
+    ]);
+    assert_eq!(export(&c), export(&reference));
+    // Resuming a finished run changes nothing.
+    run_ok(&["run", "--resume", "--db", c.to_str().unwrap(), "--quiet"]);
+    assert_eq!(export(&c), export(&reference));
+}
+
+#[test]
+fn a_smoke_study_completes_with_every_condition_and_its_control() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = db(&dir, "study.sqlite");
+    run_ok(&[
+        "study",
+        "--preset",
+        "smoke",
+        "--runs",
+        "2",
+        "--seed",
+        "1",
+        "--db",
+        s.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let csv = export(&s);
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    // 2 queries x 2 systems x 2 body modes x 2 repetitions = 16 runs of 12 individuals.
+    assert_eq!(rows.len(), 16 * 12);
+    let conditions: std::collections::BTreeSet<(&str, &str, &str)> =
+        rows.iter().map(|r| (r[1], r[2], r[3])).collect();
+    assert_eq!(conditions.len(), 8);
+    // The frozen control of a condition starts from its run's initial robots: same
+    // generation-0 bodies (measures) for the same repetition.
+    let gen0 = |body: &str| -> Vec<String> {
+        rows.iter()
+            .filter(|r| {
+                r[1] == "bfs" && r[2] == "lamarckian" && r[3] == body && r[4] == "0" && r[6] == "0"
+            })
+            .map(|r| r[14..].join(","))
+            .collect()
+    };
+    assert_eq!(gen0("evolving"), gen0("frozen"));
+    // Frozen runs only ever hold their initial bodies.
+    let frozen_bodies: std::collections::BTreeSet<String> = rows
+        .iter()
+        .filter(|r| r[3] == "frozen" && r[0] == rows.iter().find(|x| x[3] == "frozen").unwrap()[0])
+        .map(|r| r[14..].join(","))
+        .collect();
+    assert!(frozen_bodies.len() <= 6);
+}
+
+#[test]
+fn corrupt_and_foreign_databases_are_refused_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let garbage = db(&dir, "garbage.sqlite");
+    std::fs::write(&garbage, b"this is not a database, just some bytes........").unwrap();
+    let before = std::fs::read(&garbage).unwrap();
+    for args in [
+        vec![
+            "run",
+            "--resume",
+            "--db",
+            garbage.to_str().unwrap(),
+            "--quiet",
+        ],
+        vec!["export", "individuals", "--db", garbage.to_str().unwrap()],
+    ] {
+        let out = coevo().args(&args).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("not a coevo database"), "{err}");
+    }
+    assert_eq!(std::fs::read(&garbage).unwrap(), before);
+
+    // A real coevo database whose science version is another: refused, untouched.
+    let a = db(&dir, "a.sqlite");
+    smoke(&a, "2");
+    let conn_path = a.to_str().unwrap().to_string();
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); c.execute(\"UPDATE meta SET value='999' WHERE key='science_version'\"); c.commit()",
+            &conn_path,
+        ])
+        .status();
+    if status.map(|s| s.success()).unwrap_or(false) {
+        let before = std::fs::read(&a).unwrap();
+        let out = coevo()
+            .args(["run", "--resume", "--db", &conn_path, "--quiet"])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("science version 999") && err.contains("science version 1"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(&a).unwrap(), before);
+    }
+
+    // A missing database, and a bad configuration that names its key.
+    let out = coevo()
+        .args(["run", "--resume", "--db", "/no/such.sqlite"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[physics]\nphysics_hz = 44\n").unwrap();
+    let out = coevo()
+        .args([
+            "run",
+            "--preset",
+            "smoke",
+            "--config",
+            bad.to_str().unwrap(),
+            "--db",
+            db(&dir, "x.sqlite").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("control.control_hz"), "{err}");
+    assert!(
+        !db(&dir, "x.sqlite").exists(),
+        "nothing is created for a bad configuration"
+    );
+}
