@@ -64,6 +64,17 @@ pub struct ExecutionArgs {
     /// Print nothing but errors.
     #[arg(long)]
     pub quiet: bool,
+    /// Serve jobs to remote workers (`coevo-worker --coordinator http://ADDR`) on this
+    /// address, e.g. 0.0.0.0:50051.
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// With --listen: evaluation threads of this machine besides the workers (0: workers only;
+    /// default: --threads, or every core).
+    #[arg(long, requires = "listen")]
+    pub local_threads: Option<usize>,
+    /// A file holding the shared token every worker must present.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
 }
 
 /// `coevo run`

@@ -1,9 +1,13 @@
 //! Evaluators: what runs a batch of jobs. The driver hands a batch over and receives each
 //! result as it finishes, in any order; [`LocalEvaluator`] runs them on a pool of threads of
-//! this machine (remote workers come behind the same seam).
+//! this machine, [`RemoteEvaluator`] queues them for workers over gRPC (and, optionally, for
+//! threads of this machine too). A failed job's outcome is its error message.
 
-use coevo_common::evaluate::{EvalError, Job, JobResult, evaluate};
+use crate::dispatch::{Dispatch, LOCAL_WORKER};
+use coevo_common::evaluate::{Job, JobResult, evaluate};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Duration;
 
 /// Runs batches of jobs.
 pub trait Evaluator {
@@ -12,7 +16,7 @@ pub trait Evaluator {
     fn evaluate<E>(
         &self,
         jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<JobResult, EvalError>) -> Result<(), E>,
+        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
     ) -> Result<(), E>;
 }
 
@@ -40,7 +44,7 @@ impl Evaluator for LocalEvaluator {
     fn evaluate<E>(
         &self,
         jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<JobResult, EvalError>) -> Result<(), E>,
+        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
     ) -> Result<(), E> {
         let next = AtomicUsize::new(0);
         let stop = AtomicBool::new(false);
@@ -53,7 +57,10 @@ impl Evaluator for LocalEvaluator {
                     while !stop.load(Ordering::Relaxed) {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = jobs.get(i) else { break };
-                        if tx.send((i, evaluate(job))).is_err() {
+                        if tx
+                            .send((i, evaluate(job).map_err(|e| e.to_string())))
+                            .is_err()
+                        {
                             break;
                         }
                     }
@@ -68,5 +75,71 @@ impl Evaluator for LocalEvaluator {
             }
             Ok(())
         })
+    }
+}
+
+/// Queues batches on a [`Dispatch`] served to remote workers; `local_threads` threads of this
+/// machine take jobs from the same queue.
+pub struct RemoteEvaluator {
+    dispatch: Arc<Dispatch>,
+    local_threads: usize,
+}
+
+impl RemoteEvaluator {
+    /// An evaluator over `dispatch`.
+    pub fn new(dispatch: Arc<Dispatch>, local_threads: usize) -> RemoteEvaluator {
+        RemoteEvaluator {
+            dispatch,
+            local_threads,
+        }
+    }
+}
+
+impl Evaluator for RemoteEvaluator {
+    fn evaluate<E>(
+        &self,
+        jobs: &[Job],
+        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let results = self.dispatch.submit(jobs);
+        let stop = AtomicBool::new(false);
+        let dispatch = &self.dispatch;
+        let outcome = std::thread::scope(|scope| {
+            for _ in 0..self.local_threads {
+                let stop = &stop;
+                scope.spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        match dispatch.lease(LOCAL_WORKER, 1) {
+                            Ok(leased) if !leased.is_empty() => {
+                                for l in leased {
+                                    let outcome =
+                                        evaluate(&l.job).map_err(|e| (e.to_string(), false));
+                                    let _ = dispatch.report(LOCAL_WORKER, l.id, l.attempt, outcome);
+                                }
+                            }
+                            _ => std::thread::sleep(Duration::from_millis(10)),
+                        }
+                    }
+                });
+            }
+            let mut received = 0;
+            let mut result = Ok(());
+            while received < jobs.len() {
+                let Ok((i, outcome)) = results.recv() else {
+                    break;
+                };
+                received += 1;
+                if let Err(e) = on_result(i, outcome) {
+                    result = Err(e);
+                    break;
+                }
+            }
+            stop.store(true, Ordering::Relaxed);
+            result
+        });
+        if outcome.is_err() {
+            self.dispatch.cancel();
+        }
+        outcome
     }
 }

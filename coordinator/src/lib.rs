@@ -12,7 +12,8 @@
 //! * [`bench`]: `coevo bench`: simulation speed and sanity on reference robots.
 //! * [`robots`]: named reference robots and seeded random bodies and brains.
 //! * [`experiment`]: experiment configs and presets, the pure EA, the driver of runs.
-//! * [`evaluator`]: what runs a batch of jobs (a local thread pool).
+//! * [`evaluator`]: what runs a batch of jobs (a local thread pool, or dispatch to workers).
+//! * [`dispatch`]: the job queue with leases, the worker registry, the gRPC service.
 //! * [`storage`]: SQLite, the only code that touches the database.
 //! * [`progress`]: the progress bar or log lines.
 //! * [`export`]: `coevo export individuals`.
@@ -20,6 +21,7 @@
 pub mod bench;
 pub mod body_inspect;
 pub mod cli;
+pub mod dispatch;
 pub mod evaluator;
 pub mod experiment;
 pub mod export;

@@ -8,7 +8,8 @@ use coevo_coordinator::cli::{
     BodyArg, BodyCommand, Cli, CollisionArg, Command, ConfigArgs, ExecutionArgs, ExportCommand,
     FormatArg, SystemArg,
 };
-use coevo_coordinator::evaluator::LocalEvaluator;
+use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, service};
+use coevo_coordinator::evaluator::{LocalEvaluator, RemoteEvaluator};
 use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig, Preset};
 use coevo_coordinator::experiment::{driver, study_plan};
 use coevo_coordinator::progress::{Progress, ProgressMode};
@@ -173,7 +174,10 @@ fn experiment_command(
     let (total, stored) = driver::job_counts(&store)?;
     let mut progress = Progress::new(ProgressMode::detect(execution.quiet), total, stored);
     tracing::info!(db = %db.display(), threads, total, stored, "starting");
-    let summary = driver::drive(&store, &LocalEvaluator::new(threads), &mut progress)?;
+    let summary = match &execution.listen {
+        None => driver::drive(&store, &LocalEvaluator::new(threads), &mut progress)?,
+        Some(addr) => serve_and_drive(&store, execution, addr, threads, &mut progress)?,
+    };
     if !execution.quiet {
         println!(
             "done: {} run(s), {} individuals evaluated now ({} stored before), {} simulations; results in {}",
@@ -195,6 +199,58 @@ fn experiment_command(
         );
     }
     Ok(())
+}
+
+/// Serves jobs to remote workers on `addr` while the driver runs the experiment.
+fn serve_and_drive(
+    store: &Store,
+    execution: &ExecutionArgs,
+    addr: &str,
+    threads: usize,
+    progress: &mut Progress,
+) -> Result<driver::DriveSummary> {
+    let token = match &execution.token_file {
+        Some(path) => Some(
+            std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read the token file {}", path.display()))?
+                .trim()
+                .to_string(),
+        ),
+        None => None,
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind(addr))
+        .with_context(|| format!("cannot listen on {addr}"))?;
+    let bound = listener.local_addr()?;
+    if !execution.quiet {
+        eprintln!("coordinator listening on {bound}");
+    }
+    tracing::info!(%bound, "listening");
+    // Job ids of successive coordinator processes differ, so a restarted coordinator never
+    // takes a result for a job its predecessor handed out.
+    let epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_millis() as u64 & 0xFF_FFFF);
+    let dispatch = Dispatch::new(DispatchConfig::default(), epoch);
+    progress.watch_workers(dispatch.clone());
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = runtime.spawn(service::serve(
+        dispatch.clone(),
+        listener,
+        token,
+        async move {
+            let _ = stopped.await;
+        },
+    ));
+    let local = execution.local_threads.unwrap_or(threads);
+    let summary = driver::drive(store, &RemoteEvaluator::new(dispatch, local), progress);
+    let _ = stop.send(());
+    let _ = runtime.block_on(server);
+    Ok(summary?)
 }
 
 fn print_eval(r: &serde_json::Value) {

@@ -43,6 +43,7 @@ pub struct Progress {
     sum: f64,
     count: u64,
     stage: String,
+    dispatch: Option<std::sync::Arc<crate::dispatch::Dispatch>>,
 }
 
 impl Progress {
@@ -73,7 +74,13 @@ impl Progress {
             sum: 0.0,
             count: 0,
             stage: String::new(),
+            dispatch: None,
         }
+    }
+
+    /// Shows the connected workers and their throughput from `dispatch`.
+    pub fn watch_workers(&mut self, dispatch: std::sync::Arc<crate::dispatch::Dispatch>) {
+        self.dispatch = Some(dispatch);
     }
 
     /// Names what is being evaluated (e.g. "generation 3").

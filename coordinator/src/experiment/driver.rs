@@ -149,7 +149,7 @@ pub fn drive<V: Evaluator>(
             let c = &rr.candidates[k];
             let (result, error) = match outcome {
                 Ok(result) => (result, None),
-                Err(e) => (placeholder(&c.job), Some(e.to_string())),
+                Err(e) => (placeholder(&c.job), Some(e)),
             };
             let ind = Individual {
                 id: c.id,

@@ -1,0 +1,1 @@
+//! The integration harness of coevo (its tests live in `tests/`).

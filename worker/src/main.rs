@@ -1,0 +1,107 @@
+//! `coevo-worker`: parses flags, installs the SIGTERM handler, runs the worker library.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use coevo_worker::{WorkerConfig, WorkerError, health::Health, run};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Evaluates coevo jobs for a coordinator: `coevo run ... --listen ADDR` on the coordinator,
+/// then `coevo-worker --coordinator http://ADDR` on as many machines as you like.
+#[derive(Debug, Parser)]
+#[command(name = "coevo-worker", version)]
+struct Args {
+    /// The coordinator's URL, e.g. http://10.0.0.5:50051.
+    #[arg(long)]
+    coordinator: String,
+    /// Jobs evaluated at once, one per thread (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// A file holding the shared token.
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// This worker's name in the coordinator's display (default: the host name).
+    #[arg(long)]
+    name: Option<String>,
+    /// On SIGTERM, how long to let running jobs finish before abandoning them.
+    #[arg(long, default_value_t = 60)]
+    drain_timeout_secs: u64,
+    /// Serve the gRPC health service (grpc.health.v1) here, e.g. 0.0.0.0:50052.
+    #[arg(long)]
+    health_listen: Option<String>,
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    if let Err(e) = main_inner() {
+        eprintln!("coevo-worker: error: {e:#}");
+        let code = match e.downcast_ref::<WorkerError>() {
+            Some(WorkerError::Unauthenticated(_)) => 3,
+            Some(WorkerError::Refused(_)) => 4,
+            _ => 1,
+        };
+        std::process::exit(code);
+    }
+}
+
+fn main_inner() -> Result<()> {
+    let args = Args::parse();
+    let token = match &args.token_file {
+        Some(p) => Some(
+            std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the token file {}", p.display()))?
+                .trim()
+                .to_string(),
+        ),
+        None => None,
+    };
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let name = args.name.clone().unwrap_or_else(|| {
+        std::fs::read_to_string("/etc/hostname")
+            .map(|h| h.trim().to_string())
+            .unwrap_or_else(|_| "worker".into())
+    });
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .max_blocking_threads(threads.max(1) + 1)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let health = match &args.health_listen {
+            Some(addr) => {
+                let l = tokio::net::TcpListener::bind(addr)
+                    .await
+                    .with_context(|| format!("cannot listen on {addr}"))?;
+                Health::serve(l).await
+            }
+            None => Health::none(),
+        };
+        let config = WorkerConfig {
+            coordinator: args.coordinator.clone(),
+            threads,
+            token,
+            name,
+            drain_timeout: Duration::from_secs(args.drain_timeout_secs),
+        };
+        let shutdown = async {
+            let mut term =
+                tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                    .expect("SIGTERM handler");
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+        };
+        run(config, health, shutdown).await?;
+        Ok(())
+    })
+}
