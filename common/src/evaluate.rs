@@ -45,7 +45,10 @@ pub struct JobResult {
     pub post_fitness: f64,
     /// The learned weight vector (the body's brain layout's order).
     pub learned_weights: Vec<f64>,
-    /// The inherited brain with the learned weights written back (Lamarckian).
+    /// The inherited brain with the learned weights written back (Lamarckian). Not part of
+    /// the serialised form (it is the job's brain plus `learned_weights`, see
+    /// [`JobResult::restore_learned_brain`]): results stay small on the wire.
+    #[serde(skip, default = "BrainGenotype::zeros")]
     pub learned_brain: BrainGenotype,
     /// Best fitness after the initial population and after each RevDE iteration.
     pub learning_curve: Vec<f64>,
@@ -59,6 +62,20 @@ pub struct JobResult {
     pub invalid_simulations: u64,
     /// The version of the science that computed this.
     pub science_version: u32,
+}
+
+impl JobResult {
+    /// Rebuilds `learned_brain` from the job's inherited brain and `learned_weights` (after
+    /// the result was read from its serialised form).
+    pub fn restore_learned_brain(&mut self, inherited: &BrainGenotype) {
+        let mut brain = inherited.clone();
+        if let Ok(layout) = crate::genotype::brain::BrainLayout::of(&self.tree)
+            && layout.len() == self.learned_weights.len()
+        {
+            layout.write_back(&mut brain, &self.learned_weights);
+        }
+        self.learned_brain = brain;
+    }
 }
 
 /// Why a job could not be evaluated. The science is deterministic, so none of these is worth

@@ -34,6 +34,16 @@ pub enum Command {
     /// Export stored results.
     #[command(subcommand)]
     Export(ExportCommand),
+    /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
+    /// second with many fake workers that answer at once.
+    BenchDispatch {
+        /// Fake workers (gRPC clients) connected.
+        #[arg(long, default_value_t = 1000)]
+        workers: usize,
+        /// Jobs in the batch.
+        #[arg(long, default_value_t = 20000)]
+        jobs: usize,
+    },
 }
 
 /// Which configuration to start from, and what to override (not with --resume: a resumed

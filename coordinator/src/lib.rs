@@ -10,6 +10,7 @@
 //! * [`body_inspect`]: `coevo body ...`: measure, compare, develop and sample bodies.
 //! * [`robot_eval`]: `coevo eval`: simulate (or learn) one robot and report it.
 //! * [`bench`]: `coevo bench`: simulation speed and sanity on reference robots.
+//! * [`bench_dispatch`]: `coevo bench-dispatch`: the coordinator's capacity with fake workers.
 //! * [`robots`]: named reference robots and seeded random bodies and brains.
 //! * [`experiment`]: experiment configs and presets, the pure EA, the driver of runs.
 //! * [`evaluator`]: what runs a batch of jobs (a local thread pool, or dispatch to workers).
@@ -19,6 +20,7 @@
 //! * [`export`]: `coevo export individuals`.
 
 pub mod bench;
+pub mod bench_dispatch;
 pub mod body_inspect;
 pub mod cli;
 pub mod dispatch;

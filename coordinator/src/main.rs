@@ -121,6 +121,9 @@ fn run(cli: Cli) -> Result<()> {
             export::individuals(&store, format, &mut out)?;
             Ok(())
         }
+        Command::BenchDispatch { workers, jobs } => {
+            print_json(&coevo_coordinator::bench_dispatch::run(workers, jobs)?)
+        }
         Command::Bench(args) => {
             let report = bench::run(&bench::BenchOptions {
                 robots: args.robots,

@@ -5,6 +5,7 @@
 use crate::{JOB_FORMAT, RESULT_FORMAT};
 use coevo_common::SCIENCE_VERSION;
 use coevo_common::evaluate::{Job, JobResult};
+use coevo_common::genotype::brain::{BrainGenotype, ROWS, SLOTS};
 
 /// Why a message was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -29,13 +30,38 @@ pub enum WireError {
     },
 }
 
-/// Encodes a job.
-pub fn encode_job(job: &Job) -> Vec<u8> {
-    serde_json::to_vec(job).unwrap_or_default()
+/// A job without its brain: the brain travels as raw bytes beside it (a quarter the size of
+/// its JSON).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WireJob {
+    body: coevo_common::genotype::BodyGenotype,
+    query: coevo_common::develop::QueryMechanism,
+    config: coevo_common::config::EvalConfig,
+    seed: u64,
+    learn: bool,
+}
+
+/// Encodes a job: its JSON without the brain, and the brain as little-endian f64 bytes.
+pub fn encode_job(job: &Job) -> (Vec<u8>, Vec<u8>) {
+    let wire = WireJob {
+        body: job.body.clone(),
+        query: job.query,
+        config: job.config.clone(),
+        seed: job.seed,
+        learn: job.learn,
+    };
+    let brain = job
+        .brain
+        .weights()
+        .iter()
+        .flat_map(|w| w.to_le_bytes())
+        .collect();
+    (serde_json::to_vec(&wire).unwrap_or_default(), brain)
 }
 
 /// Decodes and validates a job.
-pub fn decode_job(format: u32, bytes: &[u8]) -> Result<Job, WireError> {
+pub fn decode_job(format: u32, bytes: &[u8], brain: &[u8]) -> Result<Job, WireError> {
     if format != JOB_FORMAT {
         return Err(WireError::Format {
             what: "job",
@@ -43,10 +69,31 @@ pub fn decode_job(format: u32, bytes: &[u8]) -> Result<Job, WireError> {
             expected: JOB_FORMAT,
         });
     }
-    let job: Job = serde_json::from_slice(bytes).map_err(|e| WireError::Invalid {
-        what: "job",
-        message: e.to_string(),
-    })?;
+    let invalid = |what, message: String| WireError::Invalid { what, message };
+    let wire: WireJob = serde_json::from_slice(bytes).map_err(|e| invalid("job", e.to_string()))?;
+    let expected = ROWS * SLOTS * 8;
+    if brain.len() != expected {
+        return Err(invalid(
+            "brain",
+            format!("{} bytes, expected {expected}", brain.len()),
+        ));
+    }
+    let weights: Vec<f64> = brain
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect();
+    let brain: BrainGenotype = serde_json::from_value(serde_json::json!({
+        "format": 1, "rows": ROWS, "slots": SLOTS, "weights": weights
+    }))
+    .map_err(|e| invalid("brain", e.to_string()))?;
+    let job = Job {
+        body: wire.body,
+        brain,
+        query: wire.query,
+        config: wire.config,
+        seed: wire.seed,
+        learn: wire.learn,
+    };
     job.config
         .validate()
         .map_err(|message| WireError::Invalid {

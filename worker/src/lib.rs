@@ -270,7 +270,7 @@ async fn slot(
         };
         for leased in jobs {
             shared.running.fetch_add(1, Ordering::SeqCst);
-            let outcome = match convert::decode_job(leased.job_format, &leased.job) {
+            let outcome = match convert::decode_job(leased.job_format, &leased.job, &leased.brain) {
                 Err(e) => report_result_request::Outcome::Failure(Failure {
                     kind: "invalid_job".into(),
                     message: e.to_string(),

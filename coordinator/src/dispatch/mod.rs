@@ -59,7 +59,7 @@ pub enum DispatchError {
 struct JobEntry {
     index: usize,
     job: Arc<Job>,
-    bytes: Arc<Vec<u8>>,
+    bytes: Arc<(Vec<u8>, Vec<u8>)>,
     attempt: u32,
     lease: Option<String>,
     failures: Vec<String>,
@@ -106,8 +106,8 @@ pub struct Lease {
     pub id: JobId,
     /// Which attempt this is (1 first).
     pub attempt: u32,
-    /// The job as it travels.
-    pub bytes: Arc<Vec<u8>>,
+    /// The job as it travels: its JSON without the brain, and the brain's bytes.
+    pub bytes: Arc<(Vec<u8>, Vec<u8>)>,
     /// The job itself (for the in-process threads).
     pub job: Arc<Job>,
 }
@@ -264,6 +264,29 @@ impl Dispatch {
         Ok(out)
     }
 
+    /// Whether `worker` holds the lease of attempt `attempt` of `job`: an error for an
+    /// unknown worker or job, Ok(Some(note)) when the report would be ignored (duplicate or
+    /// stale), Ok(None) when it is the current one.
+    pub fn check_lease(
+        &self,
+        worker: &str,
+        job: JobId,
+        attempt: u32,
+    ) -> Result<Option<String>, DispatchError> {
+        let g = self.lock();
+        if !g.workers.contains_key(worker) {
+            return Err(DispatchError::UnknownWorker(worker.to_string()));
+        }
+        let j = g.jobs.get(&job).ok_or(DispatchError::UnknownJob(job))?;
+        Ok(if j.done {
+            Some("duplicate: the job is already done".into())
+        } else if j.lease.as_deref() != Some(worker) || j.attempt != attempt {
+            Some("stale: the lease has moved on".into())
+        } else {
+            None
+        })
+    }
+
     /// A worker's report. Ok(false) for a duplicate or stale report (ignored).
     pub fn report(
         &self,
@@ -291,8 +314,9 @@ impl Dispatch {
         let mut finished = None;
         let mut requeue = false;
         match outcome {
-            Ok(result) => {
+            Ok(mut result) => {
                 j.done = true;
+                result.restore_learned_brain(&j.job.brain);
                 finished = Some(Ok(result));
             }
             Err((message, retryable)) => {

@@ -85,8 +85,9 @@ impl Coordinator for CoordinatorService {
                         .map(|l| LeasedJob {
                             job_id: l.id,
                             attempt: l.attempt,
-                            job: l.bytes.as_ref().clone(),
+                            job: l.bytes.0.clone(),
                             job_format: JOB_FORMAT,
+                            brain: l.bytes.1.clone(),
                         })
                         .collect(),
                 }));
@@ -100,6 +101,17 @@ impl Coordinator for CoordinatorService {
         req: Request<ReportResultRequest>,
     ) -> Result<Response<ReportResultResponse>, Status> {
         let r = req.into_inner();
+        // Who holds what is checked before the payload is decoded: a report for a job this
+        // worker does not hold is refused (unknown) or ignored (stale, duplicate) as such.
+        if let Some(note) = self
+            .dispatch
+            .check_lease(&r.worker_id, r.job_id, r.attempt)?
+        {
+            return Ok(Response::new(ReportResultResponse {
+                accepted: false,
+                note,
+            }));
+        }
         let outcome = match r.outcome {
             Some(report_result_request::Outcome::Result(bytes)) => {
                 Ok(convert::decode_result(r.result_format, &bytes)

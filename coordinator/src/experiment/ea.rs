@@ -9,7 +9,7 @@ use coevo_common::evolve::{
     OffspringStreams, Parent, System, offspring, select_parents, survivors,
 };
 use coevo_common::genotype::BodyGenotype;
-use coevo_common::genotype::brain::{BrainGenotype, BrainLayout};
+use coevo_common::genotype::brain::BrainGenotype;
 use coevo_common::genotype::cppn::InnovationTracker;
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed, stream};
 
@@ -56,22 +56,6 @@ impl Individual {
             System::Lamarckian => &self.result.learned_brain,
             System::Darwinian => &self.brain,
         }
-    }
-
-    /// The learned brain rebuilt from the inherited one and the learned weights (what storage
-    /// keeps instead of a second 440 x 14 array).
-    pub fn learned_brain(
-        brain: &BrainGenotype,
-        tree: &coevo_common::body::BodyTree,
-        weights: &[f64],
-    ) -> BrainGenotype {
-        let mut learned = brain.clone();
-        if let Ok(layout) = BrainLayout::of(tree)
-            && layout.len() == weights.len()
-        {
-            layout.write_back(&mut learned, weights);
-        }
-        learned
     }
 }
 
@@ -213,6 +197,7 @@ mod tests {
     use crate::experiment::config::Preset;
     use coevo_common::evaluate::placeholder;
     use coevo_common::evolve::BodyMode;
+    use coevo_common::genotype::brain::BrainLayout;
 
     /// A hand-made evaluated population from the initial candidates: fitness by index, and a
     /// "learned" brain that differs from the inherited one exactly at the body's entries.
@@ -231,9 +216,8 @@ mod tests {
                     .iter()
                     .map(|w| w + 100.0)
                     .collect();
-                result.learned_brain =
-                    Individual::learned_brain(&c.job.brain, &result.tree, &learned);
                 result.learned_weights = learned;
+                result.restore_learned_brain(&c.job.brain);
                 Individual {
                     id: c.id,
                     generation: 0,

@@ -483,12 +483,11 @@ impl Store {
         .map_err(|e| self.corrupt("brain", e))?;
         let learned_weights: Vec<f64> = serde_json::from_str(&raw.learned_weights)
             .map_err(|e| self.corrupt("learned weights", e))?;
-        let learned_brain = Individual::learned_brain(&brain, &tree, &learned_weights);
         let measures: Measures =
             serde_json::from_str(&raw.measures).map_err(|e| self.corrupt("measures", e))?;
         let learning_curve: Vec<f64> = serde_json::from_str(&raw.learning_curve)
             .map_err(|e| self.corrupt("learning curve", e))?;
-        Ok(Individual {
+        let mut individual = Individual {
             id: raw.id,
             generation: raw.generation,
             parents: raw
@@ -503,7 +502,7 @@ impl Store {
                 pre_fitness: raw.pre_fitness,
                 post_fitness: raw.post_fitness,
                 learned_weights,
-                learned_brain,
+                learned_brain: BrainGenotype::zeros(),
                 learning_curve,
                 simulations: raw.simulations,
                 physics_steps: raw.physics_steps,
@@ -512,7 +511,9 @@ impl Store {
                 science_version: raw.science_version,
             },
             error: raw.error,
-        })
+        };
+        individual.result.restore_learned_brain(&individual.brain);
+        Ok(individual)
     }
 
     /// Every individual of every run as export rows, ordered by run and id.
