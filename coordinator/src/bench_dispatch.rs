@@ -49,6 +49,7 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
         dispatch.clone(),
         listener,
         None,
+        None,
         async move {
             let _ = stopped.await;
         },

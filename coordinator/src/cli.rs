@@ -85,6 +85,13 @@ pub struct ExecutionArgs {
     /// A file holding the shared token every worker must present.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// With --listen: serve over TLS with this certificate chain (PEM); workers then dial
+    /// https:// and trust it with --tls-ca.
+    #[arg(long, requires_all = ["listen", "tls_key"])]
+    pub tls_cert: Option<PathBuf>,
+    /// The TLS certificate's private key (PEM).
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 /// `coevo run`

@@ -241,10 +241,20 @@ fn serve_and_drive(
     let dispatch = Dispatch::new(DispatchConfig::default(), epoch);
     progress.watch_workers(dispatch.clone());
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let tls = match (&execution.tls_cert, &execution.tls_key) {
+        (Some(cert), Some(key)) => Some(service::TlsIdentity {
+            cert_pem: std::fs::read(cert)
+                .with_context(|| format!("cannot read {}", cert.display()))?,
+            key_pem: std::fs::read(key)
+                .with_context(|| format!("cannot read {}", key.display()))?,
+        }),
+        _ => None,
+    };
     let server = runtime.spawn(service::serve(
         dispatch.clone(),
         listener,
         token,
+        tls,
         async move {
             let _ = stopped.await;
         },

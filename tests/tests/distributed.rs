@@ -128,3 +128,58 @@ fn a_worker_without_the_right_token_is_refused_and_says_why() {
     let _ = coordinator.kill();
     let _ = coordinator.wait();
 }
+
+#[test]
+fn workers_reach_a_tls_coordinator_and_give_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference(dir.path());
+    let token = token_file(dir.path(), "s3cret");
+    let key = rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
+    let cert = dir.path().join("cert.pem");
+    let private = dir.path().join("key.pem");
+    std::fs::write(&cert, key.cert.pem()).unwrap();
+    std::fs::write(&private, key.signing_key.serialize_pem()).unwrap();
+    let db = dir.path().join("tls.sqlite");
+    let port = free_port();
+    let mut coordinator = command("coevo")
+        .args([
+            "run",
+            "--preset",
+            "smoke",
+            "--seed",
+            "7",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--local-threads",
+            "0",
+            "--token-file",
+            &token.to_string_lossy(),
+            "--tls-cert",
+            &cert.to_string_lossy(),
+            "--tls-key",
+            &private.to_string_lossy(),
+            "--db",
+            &db.to_string_lossy(),
+            "--quiet",
+        ])
+        .spawn()
+        .unwrap();
+    let mut worker = command("coevo-worker")
+        .args([
+            "--coordinator",
+            &format!("https://localhost:{port}"),
+            "--tls-ca",
+            &cert.to_string_lossy(),
+            "--token-file",
+            &token.to_string_lossy(),
+            "--threads",
+            "2",
+        ])
+        .spawn()
+        .unwrap();
+    let status = wait_exit(&mut coordinator, LONG).expect("the TLS run finished");
+    assert!(status.success());
+    let _ = worker.kill();
+    let _ = worker.wait();
+    assert_eq!(export(&db), reference);
+}

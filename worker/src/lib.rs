@@ -41,6 +41,8 @@ pub struct WorkerConfig {
     pub name: String,
     /// How long a drain may wait for running jobs.
     pub drain_timeout: Duration,
+    /// A CA certificate (PEM) to trust for an https:// coordinator.
+    pub tls_ca: Option<Vec<u8>>,
 }
 
 /// Why the worker stopped with an error.
@@ -92,9 +94,18 @@ pub async fn run(
     health: health::Health,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), WorkerError> {
-    let endpoint = Endpoint::from_shared(config.coordinator.clone())
+    let mut endpoint = Endpoint::from_shared(config.coordinator.clone())
         .map_err(|_| WorkerError::Address(config.coordinator.clone()))?
         .connect_timeout(Duration::from_secs(3));
+    if config.coordinator.starts_with("https://") {
+        let mut tls = tonic::transport::ClientTlsConfig::new();
+        if let Some(ca) = &config.tls_ca {
+            tls = tls.ca_certificate(tonic::transport::Certificate::from_pem(ca));
+        }
+        endpoint = endpoint
+            .tls_config(tls)
+            .map_err(|e| WorkerError::Address(format!("{}: {e}", config.coordinator)))?;
+    }
     let token = Token(
         config
             .token

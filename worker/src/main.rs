@@ -12,14 +12,17 @@ use std::time::Duration;
 #[command(name = "coevo-worker", version)]
 struct Args {
     /// The coordinator's URL, e.g. http://10.0.0.5:50051.
-    #[arg(long)]
-    coordinator: String,
+    #[arg(long, required_unless_present = "check_health")]
+    coordinator: Option<String>,
     /// Jobs evaluated at once, one per thread (default: every core).
     #[arg(long)]
     threads: Option<usize>,
     /// A file holding the shared token.
     #[arg(long)]
     token_file: Option<PathBuf>,
+    /// A CA certificate (PEM) to trust when the coordinator URL is https://.
+    #[arg(long)]
+    tls_ca: Option<PathBuf>,
     /// This worker's name in the coordinator's display (default: the host name).
     #[arg(long)]
     name: Option<String>,
@@ -29,6 +32,13 @@ struct Args {
     /// Serve the gRPC health service (grpc.health.v1) here, e.g. 0.0.0.0:50052.
     #[arg(long)]
     health_listen: Option<String>,
+    /// Probe mode for containers: ask the health service at this address whether the worker
+    /// is ready (exit 0) or not (exit 1), then exit.
+    #[arg(long, value_name = "ADDR")]
+    check_health: Option<String>,
+    /// With --check-health: ask for liveness (the process runs) instead of readiness.
+    #[arg(long, requires = "check_health")]
+    liveness: bool,
 }
 
 fn main() {
@@ -75,6 +85,16 @@ fn main_inner() -> Result<()> {
         .max_blocking_threads(threads.max(1) + 1)
         .enable_all()
         .build()?;
+    if let Some(addr) = &args.check_health {
+        let service = if args.liveness {
+            coevo_worker::health::LIVENESS
+        } else {
+            ""
+        };
+        let ok = runtime.block_on(coevo_worker::health::check(addr, service));
+        std::process::exit(if ok { 0 } else { 1 });
+    }
+    let coordinator = args.coordinator.clone().unwrap_or_default();
     runtime.block_on(async move {
         let health = match &args.health_listen {
             Some(addr) => {
@@ -86,11 +106,17 @@ fn main_inner() -> Result<()> {
             None => Health::none(),
         };
         let config = WorkerConfig {
-            coordinator: args.coordinator.clone(),
+            coordinator,
             threads,
             token,
             name,
             drain_timeout: Duration::from_secs(args.drain_timeout_secs),
+            tls_ca: match &args.tls_ca {
+                Some(p) => {
+                    Some(std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?)
+                }
+                None => None,
+            },
         };
         let shutdown = async {
             let mut term =

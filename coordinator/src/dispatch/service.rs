@@ -186,11 +186,22 @@ impl tonic::service::Interceptor for TokenCheck {
     }
 }
 
-/// Serves the coordinator on `listener` until `shutdown` resolves; also runs the reaper.
+/// A certificate chain and its private key, PEM, for serving over TLS.
+#[derive(Debug, Clone)]
+pub struct TlsIdentity {
+    /// The certificate chain.
+    pub cert_pem: Vec<u8>,
+    /// The private key.
+    pub key_pem: Vec<u8>,
+}
+
+/// Serves the coordinator on `listener` (over TLS with `tls`) until `shutdown` resolves; also
+/// runs the reaper.
 pub async fn serve(
     dispatch: Arc<Dispatch>,
     listener: tokio::net::TcpListener,
     token: Option<String>,
+    tls: Option<TlsIdentity>,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), tonic::transport::Error> {
     let reaper = {
@@ -208,7 +219,13 @@ pub async fn serve(
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let service =
         tonic::service::interceptor::InterceptedService::new(service, TokenCheck::new(token));
-    let result = tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(id) = tls {
+        builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(
+            tonic::transport::Identity::from_pem(id.cert_pem, id.key_pem),
+        ))?;
+    }
+    let result = builder
         .add_service(service)
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener),
