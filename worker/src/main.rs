@@ -27,7 +27,7 @@ struct Args {
     #[arg(long)]
     name: Option<String>,
     /// On SIGTERM, how long to let running jobs finish before abandoning them.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, alias = "drain-timeout")]
     drain_timeout_secs: u64,
     /// Serve the gRPC health service (grpc.health.v1) here, e.g. 0.0.0.0:50052.
     #[arg(long)]
