@@ -2,7 +2,7 @@
 //! sanity figures, for the reference "+" robots and a few developed bodies, and what one full
 //! 280-simulation learning job costs.
 
-use crate::robot_eval::sanity_json;
+use crate::robot_eval::{sanity_json, thread_seconds};
 use crate::robots::{by_name, random_brain};
 use coevo_common::config::EvalConfig;
 use coevo_common::evaluate::evaluate_tree;
@@ -47,10 +47,6 @@ fn median(mut xs: Vec<f64>) -> f64 {
     } else {
         0.5 * (xs[n / 2 - 1] + xs[n / 2])
     }
-}
-
-fn thread_seconds() -> f64 {
-    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
 }
 
 /// Runs the benchmark; returns the JSON report.

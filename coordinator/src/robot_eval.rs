@@ -75,7 +75,8 @@ pub fn sanity_json(s: &Sanity) -> Value {
     })
 }
 
-fn thread_seconds() -> f64 {
+/// CPU seconds this thread has used.
+pub fn thread_seconds() -> f64 {
     cpu_time::ThreadTime::now().as_duration().as_secs_f64()
 }
 
