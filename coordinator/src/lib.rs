@@ -18,6 +18,7 @@
 //! * [`storage`]: SQLite, the only code that touches the database.
 //! * [`progress`]: the progress bar or log lines.
 //! * [`export`]: `coevo export individuals`.
+//! * [`report`]: the study report's statistics (figures and tables to follow).
 
 pub mod bench;
 pub mod bench_dispatch;
@@ -29,6 +30,7 @@ pub mod experiment;
 pub mod export;
 pub mod json_output;
 pub mod progress;
+pub mod report;
 pub mod robot_eval;
 pub mod robots;
 pub mod storage;

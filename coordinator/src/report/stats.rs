@@ -1,0 +1,461 @@
+//! The statistics of the study report: means with 95% confidence intervals (+-1.96 standard
+//! errors), Welch's t-test, the Mann-Whitney U test (normal approximation with tie and
+//! continuity corrections), effect sizes, and PCA of standardised traits.
+
+use std::f64::consts::{PI, SQRT_2};
+
+/// Mean, sample standard deviation, standard error and the 95% interval of a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Sample size.
+    pub n: usize,
+    /// Mean (NaN for an empty sample).
+    pub mean: f64,
+    /// Sample standard deviation (n - 1; 0 for n < 2).
+    pub sd: f64,
+    /// Standard error of the mean.
+    pub se: f64,
+    /// mean - 1.96 se.
+    pub ci_low: f64,
+    /// mean + 1.96 se.
+    pub ci_high: f64,
+}
+
+/// Summarises a sample.
+pub fn summary(xs: &[f64]) -> Summary {
+    let n = xs.len();
+    let mean = if n == 0 {
+        f64::NAN
+    } else {
+        xs.iter().sum::<f64>() / n as f64
+    };
+    let sd = if n < 2 {
+        0.0
+    } else {
+        (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+    };
+    let se = if n == 0 {
+        f64::NAN
+    } else {
+        sd / (n as f64).sqrt()
+    };
+    Summary {
+        n,
+        mean,
+        sd,
+        se,
+        ci_low: mean - 1.96 * se,
+        ci_high: mean + 1.96 * se,
+    }
+}
+
+/// The result of a two-sample test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Test {
+    /// The statistic (t, or U of the first sample).
+    pub statistic: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+    /// Effect size: Cohen's d for the t-test, the rank-biserial correlation for U.
+    pub effect: f64,
+}
+
+/// ln Gamma (Lanczos, g = 7, n = 9), accurate to ~1e-15 for x > 0.
+fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        return (PI / (PI * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The continued fraction of the incomplete beta function (modified Lentz).
+fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
+    let tiny = 1e-300;
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 - qab * x / qap;
+    if d.abs() < tiny {
+        d = tiny;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..300 {
+        let m = f64::from(m);
+        let m2 = 2.0 * m;
+        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < tiny {
+            d = tiny;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < tiny {
+            c = tiny;
+        }
+        d = 1.0 / d;
+        h *= d * c;
+        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
+        d = 1.0 + aa * d;
+        if d.abs() < tiny {
+            d = tiny;
+        }
+        c = 1.0 + aa / c;
+        if c.abs() < tiny {
+            c = tiny;
+        }
+        d = 1.0 / d;
+        let del = d * c;
+        h *= del;
+        if (del - 1.0).abs() < 1e-15 {
+            break;
+        }
+    }
+    h
+}
+
+/// The regularised incomplete beta function I_x(a, b).
+pub fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let front =
+        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_cf(a, b, x) / a
+    } else {
+        1.0 - front * beta_cf(b, a, 1.0 - x) / b
+    }
+}
+
+/// Two-sided p-value of Student's t with `df` degrees of freedom.
+pub fn t_two_sided(t: f64, df: f64) -> f64 {
+    incomplete_beta(df / 2.0, 0.5, df / (df + t * t))
+}
+
+/// The standard normal CDF.
+pub fn normal_cdf(z: f64) -> f64 {
+    0.5 * libm::erfc(-z / SQRT_2)
+}
+
+/// Welch's t-test of the means of `a` and `b`; effect = Cohen's d (pooled sd). NaN p when a
+/// sample has fewer than 2 values or both have no variance.
+pub fn welch(a: &[f64], b: &[f64]) -> Test {
+    let (sa, sb) = (summary(a), summary(b));
+    let (va, vb) = (sa.sd * sa.sd / sa.n as f64, sb.sd * sb.sd / sb.n as f64);
+    let t = (sa.mean - sb.mean) / (va + vb).sqrt();
+    let df = (va + vb).powi(2) / (va * va / (sa.n as f64 - 1.0) + vb * vb / (sb.n as f64 - 1.0));
+    let pooled = (((sa.n - 1) as f64 * sa.sd * sa.sd + (sb.n - 1) as f64 * sb.sd * sb.sd)
+        / (sa.n + sb.n - 2) as f64)
+        .sqrt();
+    let ok = sa.n >= 2 && sb.n >= 2 && (va + vb) > 0.0;
+    Test {
+        statistic: if ok { t } else { f64::NAN },
+        p: if ok { t_two_sided(t, df) } else { f64::NAN },
+        effect: if pooled > 0.0 {
+            (sa.mean - sb.mean) / pooled
+        } else {
+            f64::NAN
+        },
+    }
+}
+
+/// Average ranks (1-based) of `values`, ties sharing their mean rank.
+fn ranks(values: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..values.len()).collect();
+    idx.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    let mut r = vec![0.0; values.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && values[idx[j + 1]] == values[idx[i]] {
+            j += 1;
+        }
+        let rank = (i + j) as f64 / 2.0 + 1.0;
+        for k in i..=j {
+            r[idx[k]] = rank;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// The Mann-Whitney U test (two-sided, normal approximation with tie and continuity
+/// corrections); statistic = U of `a`, effect = rank-biserial correlation 2U/(n1 n2) - 1.
+pub fn mann_whitney(a: &[f64], b: &[f64]) -> Test {
+    let (n1, n2) = (a.len() as f64, b.len() as f64);
+    if a.is_empty() || b.is_empty() {
+        return Test {
+            statistic: f64::NAN,
+            p: f64::NAN,
+            effect: f64::NAN,
+        };
+    }
+    let all: Vec<f64> = a.iter().chain(b).copied().collect();
+    let r = ranks(&all);
+    let r1: f64 = r[..a.len()].iter().sum();
+    let u1 = r1 - n1 * (n1 + 1.0) / 2.0;
+    let n = n1 + n2;
+    // Tie correction: sum of t^3 - t over tied groups.
+    let mut sorted = all.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mut ties = 0.0;
+    let mut i = 0;
+    while i < sorted.len() {
+        let mut j = i;
+        while j + 1 < sorted.len() && sorted[j + 1] == sorted[i] {
+            j += 1;
+        }
+        let t = (j - i + 1) as f64;
+        ties += t * t * t - t;
+        i = j + 1;
+    }
+    let mu = n1 * n2 / 2.0;
+    let sigma = (n1 * n2 / 12.0 * ((n + 1.0) - ties / (n * (n - 1.0)))).sqrt();
+    let p = if sigma > 0.0 {
+        let z = ((u1 - mu).abs() - 0.5).max(0.0) / sigma;
+        (2.0 * (1.0 - normal_cdf(z))).min(1.0)
+    } else {
+        1.0
+    };
+    Test {
+        statistic: u1,
+        p,
+        effect: 2.0 * u1 / (n1 * n2) - 1.0,
+    }
+}
+
+/// A principal component analysis of standardised columns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pca {
+    /// Eigenvalues of the correlation matrix, largest first.
+    pub eigenvalues: Vec<f64>,
+    /// The share of the total variance each component explains.
+    pub explained: Vec<f64>,
+    /// Loadings: `loadings[c][j]` is column j's weight in component c (unit vectors; the
+    /// largest-magnitude weight of each is positive).
+    pub loadings: Vec<Vec<f64>>,
+    /// Each row's scores on the components.
+    pub scores: Vec<Vec<f64>>,
+}
+
+/// PCA of `rows` (each a vector of the same length): columns standardised to mean 0 and
+/// (sample) sd 1; a constant column is left at 0.
+pub fn pca(rows: &[Vec<f64>]) -> Pca {
+    let p = rows.first().map_or(0, Vec::len);
+    let n = rows.len();
+    let cols: Vec<Summary> = (0..p)
+        .map(|j| summary(&rows.iter().map(|r| r[j]).collect::<Vec<_>>()))
+        .collect();
+    let z: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| {
+            (0..p)
+                .map(|j| {
+                    if cols[j].sd > 0.0 {
+                        (r[j] - cols[j].mean) / cols[j].sd
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut m = vec![vec![0.0; p]; p];
+    for i in 0..p {
+        for j in 0..p {
+            m[i][j] = z.iter().map(|r| r[i] * r[j]).sum::<f64>() / (n.max(2) - 1) as f64;
+        }
+    }
+    let (values, vectors) = jacobi(m);
+    let mut order: Vec<usize> = (0..p).collect();
+    order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+    let total: f64 = values.iter().sum();
+    let loadings: Vec<Vec<f64>> = order
+        .iter()
+        .map(|&k| {
+            let mut v: Vec<f64> = (0..p).map(|j| vectors[j][k]).collect();
+            let big = v
+                .iter()
+                .copied()
+                .fold(0.0f64, |a, x| if x.abs() > a.abs() { x } else { a });
+            if big < 0.0 {
+                v.iter_mut().for_each(|x| *x = -*x);
+            }
+            v
+        })
+        .collect();
+    let scores = z
+        .iter()
+        .map(|r| {
+            loadings
+                .iter()
+                .map(|l| l.iter().zip(r).map(|(a, b)| a * b).sum())
+                .collect()
+        })
+        .collect();
+    let eigenvalues: Vec<f64> = order.iter().map(|&k| values[k]).collect();
+    Pca {
+        explained: eigenvalues
+            .iter()
+            .map(|v| if total > 0.0 { v / total } else { 0.0 })
+            .collect(),
+        eigenvalues,
+        loadings,
+        scores,
+    }
+}
+
+/// Eigenvalues and eigenvectors (columns) of a symmetric matrix by cyclic Jacobi rotations.
+fn jacobi(mut a: Vec<Vec<f64>>) -> (Vec<f64>, Vec<Vec<f64>>) {
+    let n = a.len();
+    let mut v: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect())
+        .collect();
+    for _ in 0..100 {
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
+        if off < 1e-30 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if a[p][q].abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for row in a.iter_mut() {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
+                }
+                let (rp, rq) = (a[p].clone(), a[q].clone());
+                for k in 0..n {
+                    a[p][k] = c * rp[k] - s * rq[k];
+                    a[q][k] = s * rp[k] + c * rq[k];
+                }
+                for row in v.iter_mut() {
+                    let (vkp, vkq) = (row[p], row[q]);
+                    row[p] = c * vkp - s * vkq;
+                    row[q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    ((0..n).map(|i| a[i][i]).collect(), v)
+}
+
+#[cfg(test)]
+mod tests {
+    //! Reference values computed with SciPy 1.17.1 / NumPy (`scipy.stats.ttest_ind(...,
+    //! equal_var=False)`, `scipy.stats.mannwhitneyu(..., method="asymptotic")`,
+    //! `2 * scipy.stats.t.sf`, `numpy.linalg.eigh` of the correlation matrix).
+    use super::*;
+
+    const A: [f64; 6] = [1.2, 2.4, 3.1, 2.2, 4.8, 3.3];
+    const B: [f64; 7] = [2.9, 4.1, 3.8, 5.5, 4.4, 6.0, 5.1];
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol * b.abs().max(1e-300)
+    }
+
+    #[test]
+    fn summary_and_interval() {
+        let s = summary(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(s.mean, 2.5);
+        assert!(close(s.sd, (5.0f64 / 3.0).sqrt(), 1e-15));
+        assert!(close(s.ci_high - s.mean, 1.96 * s.sd / 2.0, 1e-15));
+        assert!(summary(&[]).mean.is_nan());
+        assert_eq!(summary(&[3.0]).sd, 0.0);
+    }
+
+    #[test]
+    fn t_distribution_matches_scipy() {
+        assert!(close(t_two_sided(2.5, 7.3), 0.03965023466560043, 1e-10));
+        assert!(close(normal_cdf(1.96), 0.9750021048517795, 1e-12));
+    }
+
+    #[test]
+    fn welch_matches_scipy() {
+        let t = welch(&A, &B);
+        assert!(
+            close(t.statistic, -2.6717048948013966, 1e-12),
+            "{}",
+            t.statistic
+        );
+        assert!(close(t.p, 0.023244892290976434, 1e-9), "{}", t.p);
+        assert!(t.effect < 0.0);
+        assert!(welch(&[1.0], &B).p.is_nan());
+    }
+
+    #[test]
+    fn mann_whitney_matches_scipy() {
+        let u = mann_whitney(&A, &B);
+        assert_eq!(u.statistic, 6.0);
+        assert!(close(u.p, 0.03831876314941356, 1e-9), "{}", u.p);
+        let u = mann_whitney(
+            &[1.0, 2.0, 2.0, 3.0, 3.0, 3.0, 4.0],
+            &[2.0, 3.0, 4.0, 4.0, 5.0, 5.0],
+        );
+        assert_eq!(u.statistic, 8.5);
+        assert!(close(u.p, 0.07826242947714618, 1e-9), "{}", u.p);
+        assert!((-1.0..=1.0).contains(&u.effect));
+    }
+
+    #[test]
+    fn pca_matches_numpy() {
+        let rows = vec![
+            vec![2.5, 2.4, 1.0],
+            vec![0.5, 0.7, 2.0],
+            vec![2.2, 2.9, 0.5],
+            vec![1.9, 2.2, 1.5],
+            vec![3.1, 3.0, 0.2],
+            vec![2.3, 2.7, 1.1],
+            vec![2.0, 1.6, 1.9],
+            vec![1.0, 1.1, 2.5],
+        ];
+        let p = pca(&rows);
+        for (got, want) in
+            p.eigenvalues
+                .iter()
+                .zip([2.7839151841888077, 0.15823422110986043, 0.05785059470133221])
+        {
+            assert!(close(*got, want, 1e-10), "{got} vs {want}");
+        }
+        for (got, want) in
+            p.loadings[0]
+                .iter()
+                .zip([0.5723009918925215, 0.587880001400828, -0.5717243029920963])
+        {
+            assert!(close(*got, want, 1e-9), "{got} vs {want}");
+        }
+        assert!(close(p.explained.iter().sum::<f64>(), 1.0, 1e-12));
+        // Scores of standardised data: mean 0 on every component.
+        let mean0: f64 = p.scores.iter().map(|s| s[0]).sum::<f64>() / rows.len() as f64;
+        assert!(mean0.abs() < 1e-12);
+    }
+}
