@@ -34,6 +34,25 @@ pub enum Command {
     /// Export stored results.
     #[command(subcommand)]
     Export(ExportCommand),
+    /// Re-simulate a stored individual with its learned brain, check that its fitness is
+    /// reproduced bit for bit, and write its trajectory and MJCF model.
+    Replay {
+        /// The database.
+        #[arg(long)]
+        db: PathBuf,
+        /// The run (1 for a database made by `coevo run`).
+        #[arg(long, default_value_t = 1)]
+        run: i64,
+        /// The individual's id within the run.
+        #[arg(long)]
+        individual: u64,
+        /// Write the 5 Hz samples (t, x, y, z, yaw) to this CSV.
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
+        /// Write the robot's MuJoCo model here.
+        #[arg(long)]
+        mjcf: Option<PathBuf>,
+    },
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
     BenchDispatch {

@@ -18,6 +18,7 @@
 //! * [`storage`]: SQLite, the only code that touches the database.
 //! * [`progress`]: the progress bar or log lines.
 //! * [`export`]: `coevo export individuals`.
+//! * [`replay`]: `coevo replay`: re-simulate a stored individual and check its fitness.
 //! * [`report`]: the study report's statistics (figures and tables to follow).
 
 pub mod bench;
@@ -30,6 +31,7 @@ pub mod experiment;
 pub mod export;
 pub mod json_output;
 pub mod progress;
+pub mod replay;
 pub mod report;
 pub mod robot_eval;
 pub mod robots;

@@ -121,6 +121,21 @@ fn run(cli: Cli) -> Result<()> {
             export::individuals(&store, format, &mut out)?;
             Ok(())
         }
+        Command::Replay {
+            db,
+            run,
+            individual,
+            trajectory,
+            mjcf,
+        } => print_json(&coevo_coordinator::replay::run(
+            &coevo_coordinator::replay::ReplayOptions {
+                db,
+                run,
+                individual,
+                trajectory,
+                mjcf,
+            },
+        )?),
         Command::BenchDispatch { workers, jobs } => {
             print_json(&coevo_coordinator::bench_dispatch::run(workers, jobs)?)
         }

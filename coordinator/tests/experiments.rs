@@ -277,3 +277,43 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
         "nothing is created for a bad configuration"
     );
 }
+
+#[test]
+fn replay_reproduces_every_stored_fitness_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = db(&dir, "a.sqlite");
+    smoke(&a, "2");
+    let csv = dir.path().join("r.csv");
+    let xml = dir.path().join("r.xml");
+    for id in 0..12 {
+        let out = run_ok(&[
+            "replay",
+            "--db",
+            a.to_str().unwrap(),
+            "--individual",
+            &id.to_string(),
+            "--trajectory",
+            csv.to_str().unwrap(),
+            "--mjcf",
+            xml.to_str().unwrap(),
+        ]);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["reproduced"], true, "individual {id}: {v}");
+        assert!(
+            std::fs::read_to_string(&xml)
+                .unwrap()
+                .starts_with("<mujoco")
+        );
+        assert!(
+            std::fs::read_to_string(&csv)
+                .unwrap()
+                .starts_with("t,x,y,z,yaw")
+        );
+    }
+    let out = coevo()
+        .args(["replay", "--db", a.to_str().unwrap(), "--individual", "99"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no individual 99"));
+}
