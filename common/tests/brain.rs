@@ -228,3 +228,23 @@ fn couplings_are_antisymmetric_and_conserve_energy() {
     cpg.outputs(&mut out);
     assert!(out.iter().all(|o| (-1.0..=1.0).contains(o)));
 }
+
+#[test]
+fn the_binary_form_round_trips_and_refuses_corruption() {
+    let brain = BrainGenotype::random(&mut from_u64(8));
+    let bytes = brain.to_le_bytes();
+    assert_eq!(bytes.len(), ROWS * SLOTS * 8);
+    assert_eq!(BrainGenotype::from_le_bytes(&bytes).unwrap(), brain);
+    assert!(
+        BrainGenotype::from_le_bytes(&bytes[1..])
+            .unwrap_err()
+            .contains("bytes")
+    );
+    let mut bad = bytes.clone();
+    bad[8..16].copy_from_slice(&f64::NAN.to_le_bytes());
+    assert!(
+        BrainGenotype::from_le_bytes(&bad)
+            .unwrap_err()
+            .contains("row 0, slot 1")
+    );
+}

@@ -5,7 +5,7 @@
 use crate::{JOB_FORMAT, RESULT_FORMAT};
 use coevo_common::SCIENCE_VERSION;
 use coevo_common::evaluate::{Job, JobResult};
-use coevo_common::genotype::brain::{BrainGenotype, ROWS, SLOTS};
+use coevo_common::genotype::brain::BrainGenotype;
 
 /// Why a message was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -51,13 +51,10 @@ pub fn encode_job(job: &Job) -> (Vec<u8>, Vec<u8>) {
         seed: job.seed,
         learn: job.learn,
     };
-    let brain = job
-        .brain
-        .weights()
-        .iter()
-        .flat_map(|w| w.to_le_bytes())
-        .collect();
-    (serde_json::to_vec(&wire).unwrap_or_default(), brain)
+    (
+        serde_json::to_vec(&wire).unwrap_or_default(),
+        job.brain.to_le_bytes(),
+    )
 }
 
 /// Decodes and validates a job.
@@ -71,21 +68,7 @@ pub fn decode_job(format: u32, bytes: &[u8], brain: &[u8]) -> Result<Job, WireEr
     }
     let invalid = |what, message: String| WireError::Invalid { what, message };
     let wire: WireJob = serde_json::from_slice(bytes).map_err(|e| invalid("job", e.to_string()))?;
-    let expected = ROWS * SLOTS * 8;
-    if brain.len() != expected {
-        return Err(invalid(
-            "brain",
-            format!("{} bytes, expected {expected}", brain.len()),
-        ));
-    }
-    let weights: Vec<f64> = brain
-        .chunks_exact(8)
-        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-        .collect();
-    let brain: BrainGenotype = serde_json::from_value(serde_json::json!({
-        "format": 1, "rows": ROWS, "slots": SLOTS, "weights": weights
-    }))
-    .map_err(|e| invalid("brain", e.to_string()))?;
+    let brain = BrainGenotype::from_le_bytes(brain).map_err(|m| invalid("brain", m))?;
     let job = Job {
         body: wire.body,
         brain,

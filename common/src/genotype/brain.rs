@@ -170,6 +170,38 @@ impl BrainGenotype {
     pub fn weights(&self) -> &[f64] {
         &self.weights
     }
+
+    /// The weights as little-endian f64 bytes, row-major (the compact binary form).
+    pub fn to_le_bytes(&self) -> Vec<u8> {
+        self.weights.iter().flat_map(|w| w.to_le_bytes()).collect()
+    }
+
+    /// Reads the compact binary form, refusing a wrong length or a non-finite weight.
+    pub fn from_le_bytes(bytes: &[u8]) -> Result<BrainGenotype, String> {
+        let expected = ROWS * SLOTS * 8;
+        if bytes.len() != expected {
+            return Err(format!(
+                "a brain is {expected} bytes, found {}",
+                bytes.len()
+            ));
+        }
+        let weights: Vec<f64> = bytes
+            .chunks_exact(8)
+            .map(|c| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(c);
+                f64::from_le_bytes(b)
+            })
+            .collect();
+        if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
+            return Err(format!(
+                "brain weight at row {}, slot {} is not finite",
+                i / SLOTS,
+                i % SLOTS
+            ));
+        }
+        Ok(BrainGenotype { weights })
+    }
 }
 
 /// Why a body's brain layout cannot be built.

@@ -12,7 +12,7 @@ use coevo_common::SCIENCE_VERSION;
 use coevo_common::body::BodyTree;
 use coevo_common::evaluate::JobResult;
 use coevo_common::genotype::BodyGenotype;
-use coevo_common::genotype::brain::{BrainGenotype, ROWS, SLOTS};
+use coevo_common::genotype::brain::BrainGenotype;
 use coevo_common::genotype::cppn::InnovationTracker;
 use coevo_common::measures::Measures;
 use rusqlite::{Connection, OptionalExtension, params};
@@ -98,10 +98,6 @@ pub struct GenerationRecord {
 pub struct Store {
     conn: Connection,
     path: PathBuf,
-}
-
-fn brain_bytes(b: &BrainGenotype) -> Vec<u8> {
-    b.weights().iter().flat_map(|w| w.to_le_bytes()).collect()
 }
 
 impl Store {
@@ -318,7 +314,7 @@ impl Store {
                     ind.parents.map(|p| p.1 as i64),
                     json(&ind.body),
                     json(&r.tree),
-                    brain_bytes(&ind.brain),
+                    ind.brain.to_le_bytes(),
                     json(&r.learned_weights),
                     r.pre_fitness,
                     r.post_fitness,
@@ -469,18 +465,8 @@ impl Store {
             serde_json::from_str(&raw.body).map_err(|e| self.corrupt("body genotype", e))?;
         let tree: BodyTree =
             serde_json::from_str(&raw.tree).map_err(|e| self.corrupt("body tree", e))?;
-        if raw.brain.len() != ROWS * SLOTS * 8 {
-            return Err(self.corrupt("brain", format!("{} bytes", raw.brain.len())));
-        }
-        let weights: Vec<f64> = raw
-            .brain
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-            .collect();
-        let brain: BrainGenotype = serde_json::from_value(serde_json::json!({
-            "format": 1, "rows": ROWS, "slots": SLOTS, "weights": weights
-        }))
-        .map_err(|e| self.corrupt("brain", e))?;
+        let brain =
+            BrainGenotype::from_le_bytes(&raw.brain).map_err(|e| self.corrupt("brain", e))?;
         let learned_weights: Vec<f64> = serde_json::from_str(&raw.learned_weights)
             .map_err(|e| self.corrupt("learned weights", e))?;
         let measures: Measures =
