@@ -2,7 +2,8 @@
 //! sanity figures, for the reference "+" robots and a few developed bodies, and what one full
 //! 280-simulation learning job costs.
 
-use crate::robot_eval::{sanity_json, thread_seconds};
+use crate::evaluator::thread_cpu_seconds;
+use crate::robot_eval::sanity_json;
 use crate::robots::{by_name, random_brain};
 use coevo_common::config::EvalConfig;
 use coevo_common::evaluate::evaluate_tree;
@@ -65,9 +66,9 @@ pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
         let mut cpu = Vec::new();
         let mut steps = 0;
         for _ in 0..options.runs.max(1) {
-            let start = thread_seconds();
+            let start = thread_cpu_seconds();
             let e = simulate(&robot, &weights, &c, Probe::default());
-            cpu.push(thread_seconds() - start);
+            cpu.push(thread_cpu_seconds() - start);
             steps = e.steps;
         }
         let cpu_median = median(cpu);
@@ -95,10 +96,10 @@ pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
         && let Some(name) = options.robots.first()
     {
         let tree = by_name(name).ok_or_else(|| BenchError::UnknownRobot(name.clone()))?;
-        let start = thread_seconds();
+        let start = thread_cpu_seconds();
         let r = evaluate_tree(&tree, &random_brain(1), config, 1, true)
             .map_err(|e| BenchError::Config(e.to_string()))?;
-        let cpu = thread_seconds() - start;
+        let cpu = thread_cpu_seconds() - start;
         let simulated = r.simulations as f64 * sim_seconds;
         report["learning_job"] = json!({
             "robot": name,

@@ -103,6 +103,7 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
                                     canned.clone(),
                                 )),
                                 result_format: coevo_proto::RESULT_FORMAT,
+                                cpu_seconds: 0.0,
                             })
                             .await?;
                     }
@@ -124,7 +125,7 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
     let mut stored = 0usize;
     RemoteEvaluator::new(dispatch.clone(), 0).evaluate(&batch, &mut |i, outcome| {
         let c = &candidates[i];
-        let result = outcome.map_err(|e| anyhow::anyhow!(e))?;
+        let evaluated = outcome.map_err(|e| anyhow::anyhow!(e))?;
         store.insert_individual(
             run_id,
             &Individual {
@@ -133,8 +134,9 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
                 parents: None,
                 body: c.job.body.clone(),
                 brain: c.job.brain.clone(),
-                result,
+                result: evaluated.result,
                 error: None,
+                cpu_seconds: Some(evaluated.cpu_seconds),
             },
         )?;
         stored += 1;

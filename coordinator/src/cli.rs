@@ -53,6 +53,24 @@ pub enum Command {
         #[arg(long)]
         mjcf: Option<PathBuf>,
     },
+    /// Write the study's report: report.html and report.md, every figure as SVG and PNG in
+    /// figures/, every table as CSV in tables/ (efficacy, efficiency, learning delta,
+    /// morphological intelligence, diversity, traits, PCA, best robots, settings, compute).
+    Report {
+        /// The study's database.
+        #[arg(long)]
+        db: PathBuf,
+        /// The directory to write (created if needed; files in it are overwritten).
+        #[arg(long)]
+        out: PathBuf,
+        /// An absolute efficiency threshold (m); default: 75% of the highest
+        /// final-generation mean fitness among the conditions.
+        #[arg(long)]
+        efficiency_threshold: Option<f64>,
+        /// How many best robots to draw per condition.
+        #[arg(long, default_value_t = 10)]
+        best: usize,
+    },
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
     BenchDispatch {
@@ -165,6 +183,13 @@ pub enum ExportCommand {
         /// Output format.
         #[arg(long, value_enum, default_value_t = FormatArg::Csv)]
         format: FormatArg,
+    },
+    /// One row per member of each completed generation's population (CSV: run, generation,
+    /// rank, id), the survivors the analysis averages over.
+    Populations {
+        /// The database.
+        #[arg(long)]
+        db: PathBuf,
     },
 }
 
@@ -352,6 +377,18 @@ pub enum BodyCommand {
         /// Development limits.
         #[command(flatten)]
         limits: Limits,
+    },
+    /// Draw a body tree as a schematic seen from above (module types in colour, hinge axes,
+    /// modules off the core's level marked), as SVG or PNG by the file's extension.
+    Draw {
+        /// The body tree.
+        tree: PathBuf,
+        /// The file to write: .svg or .png.
+        #[arg(long)]
+        out: PathBuf,
+        /// A caption under the drawing.
+        #[arg(long)]
+        caption: Option<String>,
     },
     /// Print a body tree as a MuJoCo MJCF model (same boxes, masses, joints, servos, floor).
     Mjcf {

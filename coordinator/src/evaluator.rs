@@ -1,13 +1,39 @@
 //! Evaluators: what runs a batch of jobs. The driver hands a batch over and receives each
 //! result as it finishes, in any order; [`LocalEvaluator`] runs them on a pool of threads of
 //! this machine, [`RemoteEvaluator`] queues them for workers over gRPC (and, optionally, for
-//! threads of this machine too). A failed job's outcome is its error message.
+//! threads of this machine too). A failed job's outcome is its error message; a finished
+//! one carries the CPU time it took where it ran ([`Evaluated`]), for the report's compute
+//! table (it is bookkeeping, not science: it never enters a result or the export).
 
 use crate::dispatch::{Dispatch, LOCAL_WORKER};
 use coevo_common::evaluate::{Job, JobResult, evaluate};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Duration;
+
+/// A finished evaluation: its result and the CPU seconds of the thread that computed it.
+#[derive(Debug, Clone)]
+pub struct Evaluated {
+    /// What the job produced.
+    pub result: JobResult,
+    /// CPU seconds the evaluation took on the thread (local or remote) that ran it.
+    pub cpu_seconds: f64,
+}
+
+/// Evaluates one job on the calling thread, timing its CPU use.
+pub fn evaluate_timed(job: &Job) -> Result<Evaluated, String> {
+    let start = thread_cpu_seconds();
+    let result = evaluate(job).map_err(|e| e.to_string())?;
+    Ok(Evaluated {
+        result,
+        cpu_seconds: thread_cpu_seconds() - start,
+    })
+}
+
+/// The calling thread's CPU time so far.
+pub fn thread_cpu_seconds() -> f64 {
+    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
+}
 
 /// Runs batches of jobs.
 pub trait Evaluator {
@@ -16,7 +42,7 @@ pub trait Evaluator {
     fn evaluate<E>(
         &self,
         jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
+        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
     ) -> Result<(), E>;
 }
 
@@ -44,7 +70,7 @@ impl Evaluator for LocalEvaluator {
     fn evaluate<E>(
         &self,
         jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
+        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
     ) -> Result<(), E> {
         let next = AtomicUsize::new(0);
         let stop = AtomicBool::new(false);
@@ -57,10 +83,7 @@ impl Evaluator for LocalEvaluator {
                     while !stop.load(Ordering::Relaxed) {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(job) = jobs.get(i) else { break };
-                        if tx
-                            .send((i, evaluate(job).map_err(|e| e.to_string())))
-                            .is_err()
-                        {
+                        if tx.send((i, evaluate_timed(job))).is_err() {
                             break;
                         }
                     }
@@ -99,7 +122,7 @@ impl Evaluator for RemoteEvaluator {
     fn evaluate<E>(
         &self,
         jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<JobResult, String>) -> Result<(), E>,
+        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
     ) -> Result<(), E> {
         let results = self.dispatch.submit(jobs);
         let stop = AtomicBool::new(false);
@@ -112,8 +135,7 @@ impl Evaluator for RemoteEvaluator {
                         match dispatch.lease(LOCAL_WORKER, 1) {
                             Ok(leased) if !leased.is_empty() => {
                                 for l in leased {
-                                    let outcome =
-                                        evaluate(&l.job).map_err(|e| (e.to_string(), false));
+                                    let outcome = evaluate_timed(&l.job).map_err(|e| (e, false));
                                     let _ = dispatch.report(LOCAL_WORKER, l.id, l.attempt, outcome);
                                 }
                             }

@@ -106,6 +106,21 @@ pub fn individuals(store: &Store, format: Format, out: &mut dyn Write) -> Result
     Ok(())
 }
 
+/// Writes the population of every completed generation of every run as CSV: run,
+/// generation, rank (0 = best), id.
+pub fn populations(store: &Store, out: &mut dyn Write) -> Result<(), ExportError> {
+    writeln!(out, "run,generation,rank,id")?;
+    for run in store.runs()? {
+        for (g, ids) in store.populations(run.run_id)? {
+            for (rank, id) in ids.iter().enumerate() {
+                writeln!(out, "{},{g},{rank},{id}", run.run_id)?;
+            }
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {

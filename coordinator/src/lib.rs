@@ -1,4 +1,4 @@
-//! # coevo-coordinator: the `coevo` command line and, later, the experiment coordinator
+//! # coevo-coordinator: the `coevo` command line and the experiment coordinator
 //!
 //! The binary (`src/main.rs`) only parses arguments and reports errors; everything it runs
 //! lives in this library, with typed errors.
@@ -19,16 +19,20 @@
 //! * [`progress`]: the progress bar or log lines.
 //! * [`export`]: `coevo export individuals`.
 //! * [`replay`]: `coevo replay`: re-simulate a stored individual and check its fitness.
-//! * [`report`]: the study report's statistics (figures and tables to follow).
+//! * [`report`]: `coevo report`: the study's analysis as tables, figures and a page.
+//! * [`figure_style`]: the embedded font, the condition colours, SVG/PNG output.
+//! * [`body_drawing`]: schematic drawings of bodies (`coevo body draw`, best robots).
 
 pub mod bench;
 pub mod bench_dispatch;
+pub mod body_drawing;
 pub mod body_inspect;
 pub mod cli;
 pub mod dispatch;
 pub mod evaluator;
 pub mod experiment;
 pub mod export;
+pub mod figure_style;
 pub mod json_output;
 pub mod progress;
 pub mod replay;

@@ -37,6 +37,11 @@ fn run(cli: Cli) -> Result<()> {
                     seed,
                     limits,
                 } => body_inspect::random(query.into(), seed, limits.max_modules as usize),
+                BodyCommand::Draw { tree, out, caption } => {
+                    let tree = body_inspect::read_tree(&tree)?;
+                    coevo_coordinator::body_drawing::write(&out, &tree, caption)?;
+                    return Ok(());
+                }
                 BodyCommand::Mjcf { tree, collision } => {
                     let tree = body_inspect::read_tree(&tree)?;
                     let shapes = match collision {
@@ -119,6 +124,38 @@ fn run(cli: Cli) -> Result<()> {
             };
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             export::individuals(&store, format, &mut out)?;
+            Ok(())
+        }
+        Command::Export(ExportCommand::Populations { db }) => {
+            let store = Store::open(&db)?;
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            export::populations(&store, &mut out)?;
+            Ok(())
+        }
+        Command::Report {
+            db,
+            out,
+            efficiency_threshold,
+            best,
+        } => {
+            let store = Store::open(&db)?;
+            let written = coevo_coordinator::report::write(
+                &store,
+                &out,
+                &coevo_coordinator::report::analysis::Options {
+                    efficiency_threshold,
+                    best,
+                },
+            )?;
+            for m in &written.missing {
+                eprintln!("note: {m}");
+            }
+            println!(
+                "wrote {} ({} figures as SVG and PNG, {} tables as CSV)",
+                written.html.display(),
+                written.figures.len(),
+                written.tables.len()
+            );
             Ok(())
         }
         Command::Replay {

@@ -2,6 +2,7 @@
 //! fitness, where it ended, the physical sanity figures and what it cost.
 
 use crate::body_inspect::{InspectError, read_tree};
+use crate::evaluator::thread_cpu_seconds;
 use crate::robots::random_brain;
 use coevo_common::body::BodyTree;
 use coevo_common::config::EvalConfig;
@@ -75,11 +76,6 @@ pub fn sanity_json(s: &Sanity) -> Value {
     })
 }
 
-/// CPU seconds this thread has used.
-pub fn thread_seconds() -> f64 {
-    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
-}
-
 /// Writes samples as CSV: t, x, y, z, yaw.
 pub fn write_trajectory(path: &Path, episode: &Episode) -> Result<(), EvalCommandError> {
     let err = |source| EvalCommandError::Write {
@@ -112,7 +108,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     config.validate().map_err(EvalError::Config)?;
     let robot = Robot::new(&tree, &config)?;
 
-    let start = thread_seconds();
+    let start = thread_cpu_seconds();
     let (weights, pre_fitness, simulations, steps, learned) = if options.learn {
         let learn_seed = derive_seed(
             Seed(options.seed),
@@ -136,7 +132,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         let f = e.fitness;
         (w, f, u64::from(robot.hinges() > 0), e.steps, false)
     };
-    let cpu_seconds = thread_seconds() - start;
+    let cpu_seconds = thread_cpu_seconds() - start;
     // Replay the (learned) weights with the sanity probe on, outside the timing.
     let episode = simulate(&robot, &weights, &config, Probe { sanity: true });
     if let Some(path) = &options.trajectory {

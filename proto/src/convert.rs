@@ -121,3 +121,15 @@ pub fn decode_result(format: u32, bytes: &[u8]) -> Result<JobResult, WireError> 
     }
     Ok(r)
 }
+
+/// Validates a reported CPU time: finite and not negative.
+pub fn decode_cpu_seconds(seconds: f64) -> Result<f64, WireError> {
+    if seconds.is_finite() && seconds >= 0.0 {
+        Ok(seconds)
+    } else {
+        Err(WireError::Invalid {
+            what: "cpu_seconds",
+            message: format!("{seconds} is not a CPU time (finite, >= 0)"),
+        })
+    }
+}

@@ -102,6 +102,7 @@ async fn refusals_are_clear_and_change_nothing() {
         attempt,
         outcome: Some(outcome),
         result_format: 1,
+        cpu_seconds: 0.5,
     };
     // A result for a job that was never handed out.
     let e = c
@@ -227,6 +228,8 @@ async fn refusals_are_clear_and_change_nothing() {
                         _ => None,
                     },
                     result_format: below(&mut rng, 3) as u32,
+                    cpu_seconds: [0.0, 2.5, -1.0, f64::NAN, f64::INFINITY]
+                        [below(&mut rng, 5) as usize],
                 })
                 .await
                 .map(|_| ()),

@@ -281,14 +281,21 @@ async fn slot(
         };
         for leased in jobs {
             shared.running.fetch_add(1, Ordering::SeqCst);
+            let mut cpu_seconds = 0.0;
             let outcome = match convert::decode_job(leased.job_format, &leased.job, &leased.brain) {
                 Err(e) => report_result_request::Outcome::Failure(Failure {
                     kind: "invalid_job".into(),
                     message: e.to_string(),
                     retryable: false,
                 }),
-                Ok(job) => match tokio::task::spawn_blocking(move || evaluate(&job)).await {
-                    Ok(Ok(result)) => {
+                Ok(job) => match tokio::task::spawn_blocking(move || {
+                    let start = thread_cpu_seconds();
+                    evaluate(&job).map(|r| (r, thread_cpu_seconds() - start))
+                })
+                .await
+                {
+                    Ok(Ok((result, seconds))) => {
+                        cpu_seconds = seconds;
                         report_result_request::Outcome::Result(convert::encode_result(&result))
                     }
                     Ok(Err(e)) => report_result_request::Outcome::Failure(Failure {
@@ -309,6 +316,7 @@ async fn slot(
                 attempt: leased.attempt,
                 outcome: Some(outcome),
                 result_format: RESULT_FORMAT,
+                cpu_seconds,
             };
             // Retry the report a few times across transport hiccups; the coordinator ignores
             // duplicates.
@@ -344,4 +352,10 @@ async fn wait_for_drain(shared: &Shared) {
     while !shared.draining.load(Ordering::SeqCst) {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
+}
+
+/// The calling thread's CPU time so far (reported with each result, for the study's compute
+/// table).
+fn thread_cpu_seconds() -> f64 {
+    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
 }

@@ -8,7 +8,8 @@
 
 pub mod service;
 
-use coevo_common::evaluate::{Job, JobResult};
+use crate::evaluator::Evaluated;
+use coevo_common::evaluate::Job;
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -19,7 +20,7 @@ use tokio::sync::Notify;
 pub type JobId = u64;
 
 /// What a batch's receiver gets: the job's index in the batch and its outcome.
-pub type Outcome = (usize, Result<JobResult, String>);
+pub type Outcome = (usize, Result<Evaluated, String>);
 
 /// Timing and retry settings.
 #[derive(Debug, Clone)]
@@ -293,7 +294,7 @@ impl Dispatch {
         worker: &str,
         job: JobId,
         attempt: u32,
-        outcome: Result<JobResult, (String, bool)>,
+        outcome: Result<Evaluated, (String, bool)>,
     ) -> Result<(bool, String), DispatchError> {
         let mut g = self.lock();
         if !g.workers.contains_key(worker) {
@@ -314,10 +315,10 @@ impl Dispatch {
         let mut finished = None;
         let mut requeue = false;
         match outcome {
-            Ok(mut result) => {
+            Ok(mut evaluated) => {
                 j.done = true;
-                result.restore_learned_brain(&j.job.brain);
-                finished = Some(Ok(result));
+                evaluated.result.restore_learned_brain(&j.job.brain);
+                finished = Some(Ok(evaluated));
             }
             Err((message, retryable)) => {
                 j.failures.push(message.clone());

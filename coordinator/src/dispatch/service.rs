@@ -2,6 +2,7 @@
 //! interceptor, message size limits, and the reaper that expires silent workers' leases.
 
 use super::{Dispatch, DispatchError};
+use crate::evaluator::Evaluated;
 use coevo_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
 use coevo_proto::v1::{
     DeregisterRequest, DeregisterResponse, FetchJobsRequest, FetchJobsResponse, HeartbeatRequest,
@@ -114,8 +115,11 @@ impl Coordinator for CoordinatorService {
         }
         let outcome = match r.outcome {
             Some(report_result_request::Outcome::Result(bytes)) => {
-                Ok(convert::decode_result(r.result_format, &bytes)
-                    .map_err(|e| Status::invalid_argument(e.to_string()))?)
+                let invalid = |e: convert::WireError| Status::invalid_argument(e.to_string());
+                Ok(Evaluated {
+                    result: convert::decode_result(r.result_format, &bytes).map_err(invalid)?,
+                    cpu_seconds: convert::decode_cpu_seconds(r.cpu_seconds).map_err(invalid)?,
+                })
             }
             Some(report_result_request::Outcome::Failure(f)) => {
                 Err((format!("{}: {}", f.kind, f.message), f.retryable))

@@ -147,9 +147,9 @@ pub fn drive<V: Evaluator>(
             let (r, k) = pending[j];
             let rr = &mut round[r];
             let c = &rr.candidates[k];
-            let (result, error) = match outcome {
-                Ok(result) => (result, None),
-                Err(e) => (placeholder(&c.job), Some(e)),
+            let (result, error, cpu_seconds) = match outcome {
+                Ok(e) => (e.result, None, Some(e.cpu_seconds)),
+                Err(e) => (placeholder(&c.job), Some(e), None),
             };
             let ind = Individual {
                 id: c.id,
@@ -159,6 +159,7 @@ pub fn drive<V: Evaluator>(
                 brain: c.job.brain.clone(),
                 result,
                 error,
+                cpu_seconds,
             };
             store.insert_individual(states[rr.state].record.run_id, &ind)?;
             summary.evaluated += 1;

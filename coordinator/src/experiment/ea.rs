@@ -47,6 +47,9 @@ pub struct Individual {
     pub result: JobResult,
     /// Why its evaluation failed, if it did (then `result` is a zero-fitness placeholder).
     pub error: Option<String>,
+    /// CPU seconds its evaluation took (None where not recorded: a failed job, or a database
+    /// written before coevo recorded it). Bookkeeping, never part of the science.
+    pub cpu_seconds: Option<f64>,
 }
 
 impl Individual {
@@ -226,6 +229,7 @@ mod tests {
                     brain: c.job.brain,
                     result,
                     error: None,
+                    cpu_seconds: None,
                 }
             })
             .collect();

@@ -48,6 +48,8 @@ const MIGRATIONS: &[&str] = &[
         tracker TEXT NOT NULL,
         PRIMARY KEY (run_id, generation)
      );",
+    // 1 -> 2: the CPU seconds of each evaluation (NULL where not recorded).
+    "ALTER TABLE individuals ADD COLUMN cpu_seconds REAL;",
 ];
 
 /// The schema version this build writes.
@@ -62,4 +64,34 @@ pub fn migrate(conn: &mut Connection, from: i64) -> rusqlite::Result<()> {
     tx.pragma_update(None, "application_id", APPLICATION_ID)?;
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_version_1_database_gains_the_cpu_column_and_keeps_its_rows() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        conn.execute_batch(MIGRATIONS[0]).unwrap();
+        conn.pragma_update(None, "user_version", 1).unwrap();
+        conn.execute(
+            "INSERT INTO runs VALUES (1, 'bfs', 'lamarckian', 'evolving', 0, 7, '')",
+            [],
+        )
+        .unwrap();
+        migrate(&mut conn, 1).unwrap();
+        let version: i64 = conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(version, SCHEMA_VERSION);
+        assert_eq!(SCHEMA_VERSION, 2);
+        let runs: i64 = conn
+            .query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(runs, 1);
+        // The new column exists and reads NULL for old rows.
+        conn.execute_batch("SELECT cpu_seconds FROM individuals")
+            .unwrap();
+    }
 }
