@@ -102,6 +102,20 @@ fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// An axis label: 4 significant digits without trailing zeros (and a tick that is zero up
+/// to rounding in the axis arithmetic shown as 0).
+fn axis_number(v: f64) -> String {
+    if v.abs() < 1e-10 {
+        return "0".into();
+    }
+    let s = table::readable_number(v);
+    if s.contains('.') && !s.contains('e') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
@@ -149,7 +163,7 @@ fn draw_panel<DB: DrawingBackend>(
             String::new()
         }
     };
-    let plain = |x: &f64| table::readable_number(*x);
+    let plain = |x: &f64| axis_number(*x);
     let x_format: &dyn Fn(&f64) -> String = if p.integer_x { &whole } else { &plain };
     let x_labels = if p.integer_x {
         ((x1 - x0).ceil() as usize + 1).clamp(2, 12)
@@ -476,8 +490,10 @@ pub fn efficiency(runs: &[RunSeries], threshold: f64) -> PanelGrid {
 
 /// A PCA biplot: individuals coloured by system, trait loadings as arrows.
 pub struct Biplot<'a> {
-    /// The analysis.
-    pub pca: &'a TraitPca,
+    /// The query mechanism.
+    pub query: QueryMechanism,
+    /// The analysis (None: too few individuals of this query mechanism).
+    pub pca: Option<&'a TraitPca>,
 }
 
 impl Figure for Biplot<'_> {
@@ -487,7 +503,20 @@ impl Figure for Biplot<'_> {
 
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), FigureError> {
         let err = drawing_error;
-        let p = &self.pca.pca;
+        let Some(analysis) = self.pca else {
+            let (w, h) = area.dim_in_pixel();
+            area.draw(&Text::new(
+                format!(
+                    "PCA, {} query: fewer than 3 individuals in the study",
+                    query_label(self.query)
+                ),
+                (w as i32 / 2, h as i32 / 2),
+                font(15.0).pos(Pos::new(HPos::Center, VPos::Center)),
+            ))
+            .map_err(err)?;
+            return Ok(());
+        };
+        let p = &analysis.pca;
         let pts: Vec<(f64, f64)> = p.scores.iter().map(|s| (s[0], s[1])).collect();
         let lim = pts
             .iter()
@@ -499,7 +528,7 @@ impl Figure for Biplot<'_> {
             .caption(
                 format!(
                     "PCA of the 8 traits, {} query ({} individuals)",
-                    query_label(self.pca.query),
+                    query_label(analysis.query),
                     pts.len()
                 ),
                 font(16.0),
@@ -520,13 +549,13 @@ impl Figure for Biplot<'_> {
             .map_err(err)?;
         for s in [System::Lamarckian, System::Darwinian] {
             let c = Condition {
-                query: self.pca.query,
+                query: analysis.query,
                 system: s,
             };
             let colour = condition_colour(c.index());
             let mine: Vec<(f64, f64)> = pts
                 .iter()
-                .zip(&self.pca.systems)
+                .zip(&analysis.systems)
                 .filter(|(_, sys)| **sys == s)
                 .map(|(q, _)| *q)
                 .collect();

@@ -120,6 +120,17 @@ pub fn missing(runs: &[RunSeries]) -> Vec<String> {
         }
     }
     for r in runs.iter().filter(|r| !r.complete()) {
+        if r.generations.is_empty() {
+            out.push(format!(
+                "Run {} ({}, {} bodies, repetition {}) has no completed generation yet: it \
+                 is left out of the per-generation figures and tables.",
+                r.record.run_id,
+                r.condition.label(),
+                analysis::body_name(r.body),
+                r.record.repetition,
+            ));
+            continue;
+        }
         out.push(format!(
             "Run {} ({}, {} bodies, repetition {}) completed {} of {} generations; its last \
              completed generation is used as its final one.",
@@ -240,19 +251,20 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
         ),
         &figures::efficiency(&runs, threshold),
     )?;
-    for p in &pcas {
-        let q = study::query_label(p.query);
+    for query in coevo_common::develop::QueryMechanism::ALL {
+        let p = pcas.iter().find(|p| p.query == query);
+        let q = study::query_label(query);
         figure(
             d,
             &mut entries,
-            &format!("pca_{}", p.query.name()),
+            &format!("pca_{}", query.name()),
             &format!("PCA, {q} query"),
             &format!(
                 "Biplot of the first two principal components of the 8 standardised traits of \
                  every individual of the {q} runs (Lamarckian and Darwinian together, coloured \
                  by system); arrows are the trait loadings."
             ),
-            &figures::Biplot { pca: p },
+            &figures::Biplot { query, pca: p },
         )?;
     }
     for c in Condition::ALL {
