@@ -96,7 +96,13 @@ pub async fn run(
 ) -> Result<(), WorkerError> {
     let mut endpoint = Endpoint::from_shared(config.coordinator.clone())
         .map_err(|_| WorkerError::Address(config.coordinator.clone()))?
-        .connect_timeout(Duration::from_secs(3));
+        .connect_timeout(Duration::from_secs(3))
+        // A connection whose peer vanished (a partition, a dead host) is noticed within
+        // seconds, and no call waits forever (the long poll asks for 2 s).
+        .http2_keep_alive_interval(Duration::from_secs(2))
+        .keep_alive_timeout(Duration::from_secs(4))
+        .keep_alive_while_idle(true)
+        .timeout(Duration::from_secs(20));
     if config.coordinator.starts_with("https://") {
         let mut tls = tonic::transport::ClientTlsConfig::new();
         if let Some(ca) = &config.tls_ca {
@@ -254,6 +260,9 @@ async fn session(
     end
 }
 
+/// How long a finished result is kept and re-sent while the coordinator cannot be reached.
+const REPORT_PATIENCE: Duration = Duration::from_secs(60);
+
 /// One evaluation slot: fetch one job, evaluate it, report, until draining.
 async fn slot(
     mut client: Client,
@@ -318,17 +327,30 @@ async fn slot(
                 result_format: RESULT_FORMAT,
                 cpu_seconds,
             };
-            // Retry the report a few times across transport hiccups; the coordinator ignores
-            // duplicates.
+            // Keep a finished result through transport failures (a restart of the
+            // coordinator, a partition) for up to REPORT_PATIENCE: it may still be wanted.
+            // The coordinator ignores duplicates and results whose lease has moved on.
             let mut delivered = false;
-            for attempt in 0..5 {
+            let since = tokio::time::Instant::now();
+            let mut pause = Duration::from_millis(100);
+            while since.elapsed() < REPORT_PATIENCE {
                 match client.report_result(request.clone()).await {
-                    Ok(_) => {
+                    Ok(r) => {
+                        let r = r.into_inner();
+                        if r.accepted {
+                            tracing::info!(
+                                job = leased.job_id,
+                                attempt = leased.attempt,
+                                "result reported"
+                            );
+                        } else {
+                            tracing::warn!(job = leased.job_id, attempt = leased.attempt, note = %r.note, "result not accepted");
+                        }
                         delivered = true;
                         break;
                     }
                     Err(s) if s.code() == Code::NotFound || s.code() == Code::InvalidArgument => {
-                        tracing::warn!(status = %s, "result refused");
+                        tracing::warn!(job = leased.job_id, status = %s, "result refused");
                         delivered = true;
                         break;
                     }
@@ -336,7 +358,8 @@ async fn slot(
                         if let Some(e) = fatal(&s) {
                             return Err(SessionEnd::Fatal(e));
                         }
-                        tokio::time::sleep(Duration::from_millis(100 << attempt)).await;
+                        tokio::time::sleep(pause).await;
+                        pause = (pause * 2).min(Duration::from_secs(2));
                     }
                 }
             }

@@ -223,6 +223,12 @@ pub async fn serve(
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let service =
         tonic::service::interceptor::InterceptedService::new(service, TokenCheck::new(token));
+    // The standard gRPC health service ("" = serving while the coordinator serves jobs), for
+    // container health checks and readiness probes; it needs no token (it reveals nothing).
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_service_status("", tonic_health::ServingStatus::Serving)
+        .await;
     let mut builder = tonic::transport::Server::builder();
     if let Some(id) = tls {
         builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(
@@ -231,6 +237,7 @@ pub async fn serve(
     }
     let result = builder
         .add_service(service)
+        .add_service(health_service)
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener),
             shutdown,
