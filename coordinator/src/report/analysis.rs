@@ -118,6 +118,15 @@ pub fn final_means(runs: &[&RunSeries]) -> Vec<f64> {
     runs.iter().filter_map(|r| r.final_mean()).collect()
 }
 
+/// The mean of a sample as a cell (no value for an empty sample).
+fn mean(x: &[f64]) -> Cell {
+    if x.is_empty() {
+        Cell::Missing
+    } else {
+        summary(x).mean.into()
+    }
+}
+
 fn summary_cells(s: &Summary) -> Vec<Cell> {
     if s.n == 0 {
         return vec![Cell::Missing; 4];
@@ -199,13 +208,6 @@ pub fn comparisons(runs: &[RunSeries]) -> Table {
         );
         let name = format!("{} vs {}", a.label(), b.label());
         let mut row: Vec<Cell> = vec![name.into(), xa.len().into(), xb.len().into()];
-        let mean = |x: &[f64]| {
-            if x.is_empty() {
-                Cell::Missing
-            } else {
-                summary(x).mean.into()
-            }
-        };
         row.push(mean(&xa));
         row.push(mean(&xb));
         if xa.len() >= 2 && xb.len() >= 2 {
@@ -323,13 +325,6 @@ pub fn morphological_intelligence_table(runs: &[RunSeries]) -> Table {
             .filter_map(|r| morphological_intelligence(runs, r))
             .filter_map(|s| s.last().map(|p| p.1))
             .collect();
-        let mean = |x: &[f64]| {
-            if x.is_empty() {
-                Cell::Missing
-            } else {
-                summary(x).mean.into()
-            }
-        };
         let mut row: Vec<Cell> = vec![
             c.label().into(),
             rs.len().into(),
@@ -385,11 +380,7 @@ pub fn diversity(runs: &[RunSeries]) -> Table {
         let mut row: Vec<Cell> = vec![c.label().into(), rs.len().into()];
         row.extend(summary_cells(&summary(&finals)));
         row.push(d.len().into());
-        row.push(if d.is_empty() {
-            Cell::Missing
-        } else {
-            summary(&d).mean.into()
-        });
+        row.push(mean(&d));
         t.push(row);
     }
     t
