@@ -210,8 +210,11 @@ pub enum LayoutError {
     /// The tree itself is invalid.
     #[error(transparent)]
     Tree(#[from] crate::body::tree::TreeError),
-    /// A hinge lies outside the 21 x 21 brain grid.
-    #[error("the hinge at `{path}` is at ({x}, {y}), outside the brain grid [-10, 10]^2")]
+    /// A hinge lies outside the 21 x 21 brain grid, or in the core's (x, y) column (a 3-D
+    /// body: above or below the core), which SPEC section 4 gives no row.
+    #[error(
+        "the hinge at `{path}` is at ({x}, {y}), outside the brain grid (x, y in [-10, 10] without the core's cell (0, 0))"
+    )]
     OutsideGrid {
         /// The hinge's path.
         path: String,
