@@ -108,9 +108,11 @@ docker network connect --alias worker "${P}_coevo" "$w1"
 wait_for 60 "worker 1 to register again" sh -c "[ \$(docker logs $w1 2>&1 | grep -c ' registered') -ge 2 ]"
 has "$(coordinator)" "worker lost" || fail "the coordinator did not notice the partitioned worker"
 ok "the coordinator reclaimed the partitioned worker's leases; it registered again"
-late=$(( $(count "$w1" "result not accepted") + $(count "$w1" "result refused") ))
-[ "$late" -ge 1 ] || fail "no late result of the partitioned worker was seen (and ignored)"
-ok "$late late result(s) of the partitioned worker ignored by the coordinator"
+late=$(count "$w1" "keeping it and retrying")
+[ "$late" -ge 1 ] || fail "the partitioned worker kept no result through the partition"
+logs "$w1" | sed -n '/keeping it and retrying/,$p' | grep -E "result reported|report not taken" >/dev/null \
+  || fail "the partitioned worker did not deliver its kept results after the partition"
+ok "$late result(s) finished during the partition were kept and delivered afterwards (accepted if still pending, compared if not)"
 
 step "node loss: docker kill worker 2 mid-run, a new worker joins"
 before=$(reported)
@@ -133,7 +135,10 @@ ok "exit 0 after draining; $after result(s) reported while draining"
 step "the coordinator container restarted mid-run: it resumes from its volume"
 exited "$(coordinator)" && fail "the study finished before the restart step; raise COEVO_TEST_RUNS"
 regs=$(count "$w3" " registered")
-docker restart -t 2 "$(coordinator)" >/dev/null
+# SIGTERM first: the coordinator stops leasing, stores what is in flight and exits 0.
+docker restart -t 30 "$(coordinator)" >/dev/null
+has "$(coordinator)" "continue with: coevo run --resume" || fail "the coordinator did not stop cleanly on SIGTERM"
+ok "the coordinator stopped cleanly on SIGTERM (as PID 1) and said how to resume"
 wait_for 120 "the new worker to register with the restarted coordinator" sh -c "[ \$(docker logs $w3 2>&1 | grep -c ' registered') -gt $regs ]"
 ok "the workers reconnected"
 wait_for 600 "the study to finish" exited "$(coordinator)"

@@ -2,6 +2,11 @@
 //!
 //! Starts the real `coevo` coordinator and `coevo-worker` processes on loopback with a
 //! temporary database, so tests can kill, stop and restart them; the tests are in `tests/`.
+//!
+//! [`fault_proxy`] puts a fault-injecting TCP proxy (delays, clean drops, resets on a seeded
+//! schedule) between a client and a loopback server.
+
+pub mod fault_proxy;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -73,21 +78,14 @@ pub fn stored(db: &Path) -> usize {
     export(db).lines().count().saturating_sub(1)
 }
 
-/// The local smoke run with seed 7: the reference export.
-pub fn local_reference(dir: &Path) -> String {
-    let db = dir.join("local.sqlite");
-    let out = coevo(&[
-        "run",
-        "--preset",
-        "smoke",
-        "--seed",
-        "7",
-        "--threads",
-        "2",
-        "--db",
-        &db.to_string_lossy(),
-        "--quiet",
-    ]);
+/// Runs `coevo ARGS --threads 2 --quiet --db DIR/NAME.sqlite` on this machine alone and
+/// returns its export: a reference for the distributed runs.
+pub fn local_export(dir: &Path, name: &str, args: &[&str]) -> String {
+    let db = dir.join(format!("{name}.sqlite"));
+    let db_text = db.to_string_lossy().into_owned();
+    let mut all = args.to_vec();
+    all.extend_from_slice(&["--threads", "2", "--quiet", "--db", &db_text]);
+    let out = coevo(&all);
     assert!(
         out.status.success(),
         "{}",
@@ -96,52 +94,137 @@ pub fn local_reference(dir: &Path) -> String {
     export(&db)
 }
 
-/// Starts a coordinator for the smoke run with seed 7 (or resumes `db`) on `port`, serving
-/// only remote workers.
-pub fn start_coordinator(db: &Path, port: u16, token: &Path, resume: bool) -> Child {
-    let listen = format!("127.0.0.1:{port}");
-    let db = db.to_string_lossy().into_owned();
-    let token = token.to_string_lossy().into_owned();
-    let mut args = vec![
-        "run",
-        "--listen",
-        &listen,
-        "--local-threads",
-        "0",
-        "--token-file",
-        &token,
-        "--db",
-        &db,
-        "--quiet",
-    ];
-    if resume {
-        args.push("--resume");
-    } else {
-        args.extend(["--preset", "smoke", "--seed", "7"]);
-    }
-    command("coevo")
-        .args(&args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start the coordinator")
+/// The local smoke run with seed 7: the reference export.
+pub fn local_reference(dir: &Path) -> String {
+    local_export(dir, "local", &["run", "--preset", "smoke", "--seed", "7"])
 }
 
-/// Starts a worker with one thread.
-pub fn start_worker(port: u16, token: &Path) -> Child {
+/// The local smoke study (`--runs 1`, seed 7; 8 runs): the reference export.
+pub fn local_study_reference(dir: &Path) -> String {
+    local_export(
+        dir,
+        "local-study",
+        &["study", "--preset", "smoke", "--runs", "1", "--seed", "7"],
+    )
+}
+
+/// Where a child's stderr goes: `NAME.log` beside the database (read it with [`log_of`]).
+fn log_file(dir: &Path, name: &str) -> Stdio {
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join(format!("{name}.log")))
+        .expect("log file");
+    Stdio::from(f)
+}
+
+/// What a child wrote to its log so far.
+pub fn log_of(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default()
+}
+
+/// Starts `coevo ARGS` with stderr to `NAME.log` in `dir` (warnings and up logged).
+pub fn spawn_coevo(dir: &Path, name: &str, args: &[String]) -> Child {
+    command("coevo")
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(log_file(dir, name))
+        .spawn()
+        .expect("start coevo")
+}
+
+/// Starts `coevo COMMAND` (e.g. `run --preset smoke --seed 7`, or `--resume`) serving only
+/// remote workers on loopback `port` with `token`, writing `db`; `extra` flags are appended.
+/// Its log is `coordinator.log` beside `db`.
+pub fn start_serving(
+    command: &[&str],
+    db: &Path,
+    port: u16,
+    token: &Path,
+    extra: &[&str],
+) -> Child {
+    let mut args: Vec<String> = command.iter().map(|s| s.to_string()).collect();
+    let listen = format!("127.0.0.1:{port}");
+    let token = token.to_string_lossy();
+    let db_text = db.to_string_lossy();
+    args.extend(
+        [
+            "--listen",
+            &listen,
+            "--local-threads",
+            "0",
+            "--token-file",
+            &token,
+            "--db",
+            &db_text,
+            "--quiet",
+        ]
+        .map(String::from),
+    );
+    args.extend(extra.iter().map(|s| s.to_string()));
+    spawn_coevo(db.parent().expect("a directory"), "coordinator", &args)
+}
+
+/// Starts a coordinator for the smoke run with seed 7 (or resumes `db`) on `port`, serving
+/// only remote workers; `extra` flags are appended.
+pub fn start_coordinator_with(
+    db: &Path,
+    port: u16,
+    token: &Path,
+    resume: bool,
+    extra: &[&str],
+) -> Child {
+    let command: &[&str] = if resume {
+        &["run", "--resume"]
+    } else {
+        &["run", "--preset", "smoke", "--seed", "7"]
+    };
+    start_serving(command, db, port, token, extra)
+}
+
+/// [`start_coordinator_with`] without extra flags.
+pub fn start_coordinator(db: &Path, port: u16, token: &Path, resume: bool) -> Child {
+    start_coordinator_with(db, port, token, resume, &[])
+}
+
+/// Starts a worker with `threads` threads dialling `url`, its log `NAME.log` in `dir`.
+pub fn start_worker_at(dir: &Path, name: &str, url: &str, token: &Path, threads: u32) -> Child {
     command("coevo-worker")
         .args([
             "--coordinator",
-            &format!("http://127.0.0.1:{port}"),
+            url,
             "--threads",
-            "1",
+            &threads.to_string(),
             "--token-file",
             &token.to_string_lossy(),
+            "--name",
+            name,
         ])
+        .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(log_file(dir, name))
         .spawn()
         .expect("start a worker")
+}
+
+/// Starts a worker with one thread on the loopback coordinator at `port` (its log in the
+/// token's directory).
+pub fn start_worker(port: u16, token: &Path) -> Child {
+    let dir = token.parent().expect("a directory");
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let name = format!(
+        "worker-{}",
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+    );
+    start_worker_at(dir, &name, &format!("http://127.0.0.1:{port}"), token, 1)
+}
+
+/// Sends `signal` (e.g. "-STOP") to a child.
+pub fn signal(child: &Child, signal: &str) {
+    let _ = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status();
 }
 
 /// Waits until `done()` or the timeout; returns whether it became true.
@@ -172,9 +255,7 @@ pub fn wait_exit(child: &mut Child, timeout: Duration) -> Option<std::process::E
 
 /// Sends SIGTERM to a child.
 pub fn terminate(child: &Child) {
-    let _ = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status();
+    signal(child, "-TERM");
 }
 
 /// Writes the token file.

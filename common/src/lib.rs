@@ -14,6 +14,7 @@
 //! * [`controller`]: the CPG network.
 //! * [`learn`]: RevDE as an ask/tell state machine.
 //! * [`measures`]: the morphological traits and the tree-edit distance.
+//! * [`names`]: one table per enum for its names (`Display`, `FromStr`).
 
 pub mod body;
 pub mod config;
@@ -25,6 +26,7 @@ pub mod genotype;
 pub mod learn;
 pub mod measures;
 pub mod mjcf;
+pub mod names;
 pub mod rng;
 pub mod scene;
 pub mod simulate;

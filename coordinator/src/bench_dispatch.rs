@@ -3,10 +3,11 @@
 //! receives, decodes and stores (SQLite, one transaction per result) a batch of jobs. Reports
 //! jobs per second end to end and how many workers were connected.
 
-use crate::dispatch::{Dispatch, DispatchConfig, service};
-use crate::evaluator::{Evaluator, RemoteEvaluator};
+use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, service};
+use crate::evaluator::{Evaluator, QueueEvaluator};
 use crate::experiment::config::Preset;
 use crate::experiment::ea::{self, Individual};
+use crate::shutdown::StopSignal;
 use crate::storage::Store;
 use coevo_common::evaluate::placeholder;
 use coevo_proto::v1::coordinator_client::CoordinatorClient;
@@ -24,9 +25,16 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
     config.population = jobs.max(2);
     let run_id = store.add_run(0, &config)?;
     let (candidates, _) = ea::initial(&config);
-    let batch: Vec<_> = candidates.iter().map(|c| c.job.clone()).collect();
+    let batch: Vec<_> = candidates
+        .iter()
+        .map(|c| BatchJob {
+            run: run_id,
+            individual: c.id,
+            job: c.job.clone(),
+        })
+        .collect();
     // The canned answer: a placeholder result (what a failed job records), valid on the wire.
-    let mut canned = placeholder(&batch[0]);
+    let mut canned = placeholder(&batch[0].job);
     canned.invalid = false;
     let canned = coevo_proto::convert::encode_result(&canned);
 
@@ -43,6 +51,7 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
             ..DispatchConfig::default()
         },
         1,
+        0,
     );
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     runtime.spawn(service::serve(
@@ -79,6 +88,7 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
                         slots: 1,
                         protocol_version: coevo_proto::PROTOCOL_VERSION,
                         science_version: coevo_common::SCIENCE_VERSION,
+                        previous_worker_id: String::new(),
                     })
                     .await?
                     .into_inner()
@@ -123,9 +133,16 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
     let connected = dispatch.workers().len();
     let start = Instant::now();
     let mut stored = 0usize;
-    RemoteEvaluator::new(dispatch.clone(), 0).evaluate(&batch, &mut |i, outcome| {
+    let evaluator = QueueEvaluator::new(
+        dispatch.clone(),
+        0,
+        crate::evaluator::science(),
+        StopSignal::new(),
+        std::time::Duration::from_secs(60),
+    );
+    evaluator.evaluate(&batch, &mut |i, outcome| {
         let c = &candidates[i];
-        let evaluated = outcome.map_err(|e| anyhow::anyhow!(e))?;
+        let evaluated = outcome.map_err(|e| anyhow::anyhow!("{e}"))?;
         store.insert_individual(
             run_id,
             &Individual {

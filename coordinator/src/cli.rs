@@ -2,6 +2,8 @@
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use coevo_common::develop::QueryMechanism;
+use coevo_common::evolve::{BodyMode, System};
+use coevo_common::scene::CollisionShapes;
 use std::path::PathBuf;
 
 /// coevo: brain-body co-evolution of modular robots, fast and bit-reproducible.
@@ -91,8 +93,10 @@ pub struct ConfigArgs {
     /// 2 cores for a run), smoke (seconds, for tests).
     #[arg(long, default_value = "paper", conflicts_with = "resume")]
     pub preset: String,
-    /// A TOML file laid over the preset (any key of the configuration).
-    #[arg(long, conflicts_with = "resume")]
+    /// A TOML file laid over the preset (any key of the configuration), and the coordinator's
+    /// `[dispatch]` settings. With --resume only its `[dispatch]` table is read (a resumed
+    /// experiment keeps its stored configuration).
+    #[arg(long)]
     pub config: Option<PathBuf>,
     /// The seed.
     #[arg(long, conflicts_with = "resume")]
@@ -119,9 +123,33 @@ pub struct ExecutionArgs {
     /// default: --threads, or every core).
     #[arg(long, requires = "listen")]
     pub local_threads: Option<usize>,
-    /// A file holding the shared token every worker must present.
+    /// A file holding the shared token every worker must present (an empty file is an
+    /// error).
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// With --listen on a non-loopback address: serve without a token (refused otherwise).
+    #[arg(long, requires = "listen")]
+    pub insecure: bool,
+    /// With --listen: how often workers heartbeat, in ms (default 500; `[dispatch]
+    /// heartbeat_interval_ms`).
+    #[arg(long, requires = "listen")]
+    pub heartbeat_interval_ms: Option<u64>,
+    /// With --listen: a lease not renewed by a heartbeat for this long, or a worker silent
+    /// this long, goes back to the queue, in ms (default 3000, at least 3 heartbeats;
+    /// `[dispatch] lease_timeout_ms`). A lost lease never counts as a failure.
+    #[arg(long, requires = "listen")]
+    pub lease_timeout_ms: Option<u64>,
+    /// A job whose evaluation failed on this many distinct workers is given up as poison and
+    /// stored as failed (default 2; `[dispatch] poison_workers`).
+    #[arg(long)]
+    pub poison_workers: Option<usize>,
+    /// ... or that failed this many times in all (default 3; `[dispatch] poison_failures`).
+    #[arg(long)]
+    pub poison_failures: Option<usize>,
+    /// On SIGTERM or SIGINT: how long to wait for the jobs in flight before exiting, in
+    /// seconds (default 60; `[dispatch] drain_timeout_secs`). A second signal exits at once.
+    #[arg(long)]
+    pub drain_timeout_secs: Option<u64>,
     /// With --listen: serve over TLS with this certificate chain (PEM); workers then dial
     /// https:// and trust it with --tls-ca.
     #[arg(long, requires_all = ["listen", "tls_key"])]
@@ -137,15 +165,18 @@ pub struct RunArgs {
     /// Configuration.
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// The query mechanism.
-    #[arg(long, value_enum, conflicts_with = "resume")]
-    pub query: Option<QueryArg>,
-    /// The evolution system.
-    #[arg(long, value_enum, conflicts_with = "resume")]
-    pub system: Option<SystemArg>,
-    /// Evolving bodies, or the frozen-body control.
-    #[arg(long, value_enum, conflicts_with = "resume")]
-    pub body: Option<BodyArg>,
+    /// The query mechanism: bfs or random.
+    #[arg(long, conflicts_with = "resume")]
+    #[arg(value_parser = named::<QueryMechanism>)]
+    pub query: Option<QueryMechanism>,
+    /// The evolution system: lamarckian or darwinian.
+    #[arg(long, conflicts_with = "resume")]
+    #[arg(value_parser = named::<System>)]
+    pub system: Option<System>,
+    /// Evolving bodies, or the frozen-body control: evolving or frozen.
+    #[arg(long, conflicts_with = "resume")]
+    #[arg(value_parser = named::<BodyMode>)]
+    pub body: Option<BodyMode>,
     /// The SQLite database to write (or, with --resume, to continue).
     #[arg(long, default_value = "coevo.sqlite")]
     pub db: PathBuf,
@@ -202,24 +233,6 @@ pub enum FormatArg {
     Jsonl,
 }
 
-/// An evolution system on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum SystemArg {
-    /// Learned weights are inherited.
-    Lamarckian,
-    /// Inherited weights only.
-    Darwinian,
-}
-
-/// A body mode on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum BodyArg {
-    /// Bodies evolve.
-    Evolving,
-    /// Bodies never change (the morphological-intelligence control).
-    Frozen,
-}
-
 /// `coevo eval`
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -267,21 +280,13 @@ pub struct BenchArgs {
     pub physics: PhysicsArgs,
 }
 
-/// The collision model on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum CollisionArg {
-    /// Every box is a collider.
-    Full,
-    /// Core, bricks and hinge end plates collide; frames and servo bodies are mass only.
-    Plate,
-}
-
 /// Physics and task settings shared by `eval` and `bench` (defaults: the paper's).
 #[derive(Debug, Clone, Args)]
 pub struct PhysicsArgs {
-    /// Collision model.
-    #[arg(long, value_enum, default_value_t = CollisionArg::Plate)]
-    pub collision: CollisionArg,
+    /// Collision model: plate (core, bricks and hinge end plates collide; frames and servo
+    /// bodies are mass only) or full (every box).
+    #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
+    pub collision: CollisionShapes,
     /// Physics steps per simulated second.
     #[arg(long, default_value_t = 45)]
     pub physics_hz: u32,
@@ -306,10 +311,7 @@ impl PhysicsArgs {
     /// The evaluation config these flags describe.
     pub fn to_config(&self) -> coevo_common::config::EvalConfig {
         let mut c = coevo_common::config::EvalConfig::default();
-        c.physics.collision_shapes = match self.collision {
-            CollisionArg::Full => coevo_common::scene::CollisionShapes::Full,
-            CollisionArg::Plate => coevo_common::scene::CollisionShapes::Plate,
-        };
+        c.physics.collision_shapes = self.collision;
         c.physics.physics_hz = self.physics_hz;
         c.physics.solver_iterations = self.solver_iterations;
         c.physics.pgs_iterations = self.pgs_iterations;
@@ -317,24 +319,6 @@ impl PhysicsArgs {
         c.control.steering = !self.no_steering;
         c.learning.iterations = self.revde_iterations;
         c
-    }
-}
-
-/// A query mechanism on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum QueryArg {
-    /// Breadth-first search from the core.
-    Bfs,
-    /// Random query of open sockets (9 queries).
-    Random,
-}
-
-impl From<QueryArg> for QueryMechanism {
-    fn from(q: QueryArg) -> Self {
-        match q {
-            QueryArg::Bfs => QueryMechanism::Bfs,
-            QueryArg::Random => QueryMechanism::Random,
-        }
     }
 }
 
@@ -368,9 +352,10 @@ pub enum BodyCommand {
     /// Print a random initial body genotype and the body it develops into, as
     /// {"genome": ..., "tree": ...}.
     Random {
-        /// The query mechanism that develops it.
-        #[arg(long, value_enum)]
-        query: QueryArg,
+        /// The query mechanism that develops it: bfs or random.
+        #[arg(long)]
+        #[arg(value_parser = named::<QueryMechanism>)]
+        query: QueryMechanism,
         /// The seed of the genotype (the same seed always gives the same genotype).
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -394,18 +379,19 @@ pub enum BodyCommand {
     Mjcf {
         /// The body tree.
         tree: PathBuf,
-        /// Which boxes collide (as in the simulation).
-        #[arg(long, value_enum, default_value_t = CollisionArg::Plate)]
-        collision: CollisionArg,
+        /// Which boxes collide (as in the simulation): plate or full.
+        #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
+        collision: CollisionShapes,
     },
     /// Develop a body genotype into a body tree and print the tree.
     Develop {
         /// A body genotype as JSON (or an object with a "genome" key, as printed by
         /// `coevo body random`).
         genome: PathBuf,
-        /// The query mechanism.
-        #[arg(long, value_enum)]
-        query: QueryArg,
+        /// The query mechanism: bfs or random.
+        #[arg(long)]
+        #[arg(value_parser = named::<QueryMechanism>)]
+        query: QueryMechanism,
         /// Development limits.
         #[command(flatten)]
         limits: Limits,
@@ -418,4 +404,10 @@ pub struct Limits {
     /// The module limit of development, core included (the relative size divides by it).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub max_modules: u32,
+}
+
+/// Parses one of the science's named enums (`coevo_common::named_enum!`): the names are
+/// those of the configuration files, and an unknown one is an error listing them.
+fn named<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
+    s.parse()
 }

@@ -1,32 +1,78 @@
 //! Evaluators: what runs a batch of jobs. The driver hands a batch over and receives each
-//! result as it finishes, in any order; [`LocalEvaluator`] runs them on a pool of threads of
-//! this machine, [`RemoteEvaluator`] queues them for workers over gRPC (and, optionally, for
-//! threads of this machine too). A failed job's outcome is its error message; a finished
-//! one carries the CPU time it took where it ran ([`Evaluated`]), for the report's compute
-//! table (it is bookkeeping, not science: it never enters a result or the export).
+//! outcome as it finishes, in any order. There is one: [`QueueEvaluator`] queues the batch
+//! on a [`Dispatch`], from which the coordinator's own threads and any remote workers (through
+//! the gRPC service) take jobs; [`QueueEvaluator::local`] is the same without a server.
+//!
+//! What a thread runs is an [`EvalFn`]: the science ([`science`]) or, in tests of the driver,
+//! the dispatch and resume, [`synthetic`] results that cost microseconds.
+//!
+//! A finished job carries the CPU time it took where it ran ([`Evaluated`]), for the report's
+//! compute table (bookkeeping, not science: it never enters a result or the export). The
+//! evaluator never waits without a bound: it wakes every 200 ms to check for a stop, and on a
+//! stop it stops leasing and waits at most the drain timeout for the jobs in flight.
 
-use crate::dispatch::{Dispatch, LOCAL_WORKER};
-use coevo_common::evaluate::{Job, JobResult, evaluate};
+use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER};
+use crate::shutdown::StopSignal;
+use coevo_common::evaluate::{Job, evaluate, placeholder};
+pub use coevo_proto::outcome::Evaluated;
+use coevo_proto::outcome::{FailureKind, JobFailure, JobOutcome};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Duration;
+use std::sync::mpsc::RecvTimeoutError;
+use std::time::{Duration, Instant};
 
-/// A finished evaluation: its result and the CPU seconds of the thread that computed it.
-#[derive(Debug, Clone)]
-pub struct Evaluated {
-    /// What the job produced.
-    pub result: JobResult,
-    /// CPU seconds the evaluation took on the thread (local or remote) that ran it.
-    pub cpu_seconds: f64,
-}
+/// What a thread does with a job.
+pub type EvalFn = Arc<dyn Fn(&Job) -> JobOutcome + Send + Sync>;
 
 /// Evaluates one job on the calling thread, timing its CPU use.
-pub fn evaluate_timed(job: &Job) -> Result<Evaluated, String> {
+pub fn evaluate_timed(job: &Job) -> JobOutcome {
     let start = thread_cpu_seconds();
-    let result = evaluate(job).map_err(|e| e.to_string())?;
+    let result =
+        evaluate(job).map_err(|e| JobFailure::new(FailureKind::Evaluation, e.to_string()))?;
     Ok(Evaluated {
         result,
         cpu_seconds: thread_cpu_seconds() - start,
+    })
+}
+
+/// The science: [`evaluate_timed`], with a panic turned into a failure.
+pub fn science() -> EvalFn {
+    Arc::new(|job: &Job| {
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| evaluate_timed(job)))
+            .unwrap_or_else(|p| {
+                let what = p
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_default();
+                Err(JobFailure::new(FailureKind::Panic, what))
+            })
+    })
+}
+
+/// A synthetic result for tests of everything around the science: the body is developed
+/// and measured as usual (cheap), the fitnesses are a deterministic function of the job's
+/// bytes, no physics runs. A job whose seed is divisible by `fail_every` (0: never) fails
+/// with an evaluation error, like a body the science refuses.
+pub fn synthetic(fail_every: u64) -> EvalFn {
+    Arc::new(move |job: &Job| {
+        if fail_every > 0 && job.seed % fail_every == 0 {
+            return Err(JobFailure::new(
+                FailureKind::Evaluation,
+                format!("synthetic failure (seed {})", job.seed),
+            ));
+        }
+        let wire = coevo_proto::convert::encode_job(job);
+        let d = coevo_proto::convert::digest(&[&wire.0, &wire.1]);
+        let mut result = placeholder(job);
+        result.pre_fitness = (d % 1000) as f64 / 1000.0;
+        result.post_fitness = result.pre_fitness + ((d >> 10) % 1000) as f64 / 1000.0;
+        result.invalid = false;
+        result.simulations = 1;
+        result.learning_curve = vec![result.pre_fitness, result.post_fitness];
+        Ok(Evaluated {
+            result,
+            cpu_seconds: 0.0,
+        })
     })
 }
 
@@ -35,133 +81,155 @@ pub fn thread_cpu_seconds() -> f64 {
     cpu_time::ThreadTime::now().as_duration().as_secs_f64()
 }
 
+/// The machine's cores.
+pub fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// How a batch ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BatchEnd {
+    /// Every job's outcome was delivered.
+    Complete,
+    /// A stop was asked for: the jobs in flight were waited for (up to the drain timeout);
+    /// `abandoned` were still running, and the batch's other jobs were never started.
+    Stopped {
+        /// Jobs still running when the drain ended.
+        abandoned: usize,
+    },
+}
+
 /// Runs batches of jobs.
 pub trait Evaluator {
-    /// Evaluates `jobs`, calling `on_result(index, result)` for each as it finishes; stops at
+    /// Evaluates `jobs`, calling `on_result(index, outcome)` for each as it finishes; stops at
     /// the first error `on_result` returns and returns it.
     fn evaluate<E>(
         &self,
-        jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
-    ) -> Result<(), E>;
+        jobs: &[BatchJob],
+        on_result: &mut dyn FnMut(usize, JobOutcome) -> Result<(), E>,
+    ) -> Result<BatchEnd, E>;
 }
 
-/// Evaluates on `threads` threads of this machine, one job per thread at a time.
-#[derive(Debug, Clone)]
-pub struct LocalEvaluator {
-    threads: usize,
-}
-
-impl LocalEvaluator {
-    /// A pool of `threads` threads (at least one).
-    pub fn new(threads: usize) -> LocalEvaluator {
-        LocalEvaluator {
-            threads: threads.max(1),
-        }
-    }
-
-    /// The machine's cores.
-    pub fn available_threads() -> usize {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    }
-}
-
-impl Evaluator for LocalEvaluator {
-    fn evaluate<E>(
-        &self,
-        jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
-    ) -> Result<(), E> {
-        let next = AtomicUsize::new(0);
-        let stop = AtomicBool::new(false);
-        std::thread::scope(|scope| {
-            let (tx, rx) = std::sync::mpsc::channel();
-            for _ in 0..self.threads.min(jobs.len()) {
-                let tx = tx.clone();
-                let (next, stop) = (&next, &stop);
-                scope.spawn(move || {
-                    while !stop.load(Ordering::Relaxed) {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(job) = jobs.get(i) else { break };
-                        if tx.send((i, evaluate_timed(job))).is_err() {
-                            break;
-                        }
-                    }
-                });
-            }
-            drop(tx);
-            for (i, result) in rx {
-                if let Err(e) = on_result(i, result) {
-                    stop.store(true, Ordering::Relaxed);
-                    return Err(e);
-                }
-            }
-            Ok(())
-        })
-    }
-}
-
-/// Queues batches on a [`Dispatch`] served to remote workers; `local_threads` threads of this
-/// machine take jobs from the same queue.
-pub struct RemoteEvaluator {
+/// Queues batches on a [`Dispatch`]; `local_threads` threads of this machine take jobs from
+/// it, and so do remote workers when a gRPC service serves the same dispatch.
+pub struct QueueEvaluator {
     dispatch: Arc<Dispatch>,
-    local_threads: usize,
+    stop: StopSignal,
+    drain_timeout: Duration,
 }
 
-impl RemoteEvaluator {
-    /// An evaluator over `dispatch`.
-    pub fn new(dispatch: Arc<Dispatch>, local_threads: usize) -> RemoteEvaluator {
-        RemoteEvaluator {
+impl QueueEvaluator {
+    /// An evaluator over `dispatch` with `local_threads` threads running `eval`; `stop` asks
+    /// it to drain (no new jobs, at most `drain_timeout` for those in flight).
+    pub fn new(
+        dispatch: Arc<Dispatch>,
+        local_threads: usize,
+        eval: EvalFn,
+        stop: StopSignal,
+        drain_timeout: Duration,
+    ) -> QueueEvaluator {
+        for i in 0..local_threads {
+            let (dispatch, eval) = (dispatch.clone(), eval.clone());
+            // Detached: a drain that times out leaves them behind (the process exits).
+            let spawned = std::thread::Builder::new()
+                .name(format!("coevo-eval-{i}"))
+                .spawn(move || local_thread(&dispatch, &*eval));
+            if let Err(e) = spawned {
+                tracing::error!(error = %e, "cannot start an evaluation thread");
+            }
+        }
+        QueueEvaluator {
             dispatch,
-            local_threads,
+            stop,
+            drain_timeout,
+        }
+    }
+
+    /// `threads` threads of this machine running the science, no server, no stop.
+    pub fn local(threads: usize) -> QueueEvaluator {
+        let threads = threads.max(1);
+        QueueEvaluator::new(
+            Dispatch::new(DispatchConfig::default(), 0, threads as u32),
+            threads,
+            science(),
+            StopSignal::new(),
+            Duration::from_secs(60),
+        )
+    }
+
+    /// The dispatch it queues on.
+    pub fn dispatch(&self) -> &Arc<Dispatch> {
+        &self.dispatch
+    }
+}
+
+impl Drop for QueueEvaluator {
+    fn drop(&mut self) {
+        self.dispatch.close();
+    }
+}
+
+fn local_thread(dispatch: &Dispatch, eval: &(dyn Fn(&Job) -> JobOutcome + Send + Sync)) {
+    while let Some(leased) = dispatch.lease_local(Duration::from_millis(500)) {
+        for l in leased {
+            let outcome = eval(&l.job);
+            let reported = match outcome {
+                Ok(evaluated) => dispatch.report_result(LOCAL_WORKER, l.id, evaluated),
+                Err(failure) => dispatch.report_failure(LOCAL_WORKER, l.id, l.attempt, failure),
+            };
+            if let Err(e) = reported {
+                // The batch was cancelled under it (the driver stopped).
+                tracing::debug!(error = %e, "a local result was not taken");
+            }
         }
     }
 }
 
-impl Evaluator for RemoteEvaluator {
+impl Evaluator for QueueEvaluator {
     fn evaluate<E>(
         &self,
-        jobs: &[Job],
-        on_result: &mut dyn FnMut(usize, Result<Evaluated, String>) -> Result<(), E>,
-    ) -> Result<(), E> {
+        jobs: &[BatchJob],
+        on_result: &mut dyn FnMut(usize, JobOutcome) -> Result<(), E>,
+    ) -> Result<BatchEnd, E> {
         let results = self.dispatch.submit(jobs);
-        let stop = AtomicBool::new(false);
-        let dispatch = &self.dispatch;
-        let outcome = std::thread::scope(|scope| {
-            for _ in 0..self.local_threads {
-                let stop = &stop;
-                scope.spawn(move || {
-                    while !stop.load(Ordering::Relaxed) {
-                        match dispatch.lease(LOCAL_WORKER, 1) {
-                            Ok(leased) if !leased.is_empty() => {
-                                for l in leased {
-                                    let outcome = evaluate_timed(&l.job).map_err(|e| (e, false));
-                                    let _ = dispatch.report(LOCAL_WORKER, l.id, l.attempt, outcome);
-                                }
-                            }
-                            _ => std::thread::sleep(Duration::from_millis(10)),
-                        }
-                    }
-                });
+        let mut received = 0;
+        let mut drain_until: Option<Instant> = None;
+        let mut deliver = |i, outcome, received: &mut usize| -> Result<(), E> {
+            *received += 1;
+            on_result(i, outcome).inspect_err(|_| self.dispatch.cancel())
+        };
+        while received < jobs.len() {
+            if drain_until.is_none() && self.stop.is_stopped() {
+                self.dispatch.stop_leasing();
+                let running = self.dispatch.status().jobs.running;
+                tracing::warn!(
+                    running,
+                    drain_timeout_s = self.drain_timeout.as_secs(),
+                    "stopping: no new jobs; waiting for the jobs in flight"
+                );
+                drain_until = Some(Instant::now() + self.drain_timeout);
             }
-            let mut received = 0;
-            let mut result = Ok(());
-            while received < jobs.len() {
-                let Ok((i, outcome)) = results.recv() else {
-                    break;
-                };
-                received += 1;
-                if let Err(e) = on_result(i, outcome) {
-                    result = Err(e);
-                    break;
+            if let Some(until) = drain_until {
+                let running = self.dispatch.status().jobs.running;
+                if running == 0 || Instant::now() >= until {
+                    // Whatever arrived meanwhile is stored too.
+                    while let Ok((i, outcome)) = results.try_recv() {
+                        deliver(i, outcome, &mut received)?;
+                    }
+                    let abandoned = self.dispatch.status().jobs.running;
+                    self.dispatch.cancel();
+                    if received == jobs.len() {
+                        return Ok(BatchEnd::Complete);
+                    }
+                    return Ok(BatchEnd::Stopped { abandoned });
                 }
             }
-            stop.store(true, Ordering::Relaxed);
-            result
-        });
-        if outcome.is_err() {
-            self.dispatch.cancel();
+            match results.recv_timeout(Duration::from_millis(200)) {
+                Ok((i, outcome)) => deliver(i, outcome, &mut received)?,
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
         }
-        outcome
+        Ok(BatchEnd::Complete)
     }
 }

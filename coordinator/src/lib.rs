@@ -13,8 +13,13 @@
 //! * [`bench_dispatch`]: `coevo bench-dispatch`: the coordinator's capacity with fake workers.
 //! * [`robots`]: named reference robots and seeded random bodies and brains.
 //! * [`experiment`]: experiment configs and presets, the pure EA, the driver of runs.
-//! * [`evaluator`]: what runs a batch of jobs (a local thread pool, or dispatch to workers).
-//! * [`dispatch`]: the job queue with leases, the worker registry, the gRPC service.
+//! * [`execution`]: an experiment command's validated settings, its database, and the run:
+//!   threads, server, workers, stop and drain (the binary only parses and reports).
+//! * [`shutdown`]: the stop signal and the SIGTERM/SIGINT future.
+//! * [`evaluator`]: what runs a batch of jobs (the dispatch queue, served to this machine's
+//!   threads and to remote workers), the science or synthetic results for tests.
+//! * [`dispatch`]: the job queue with leases, the worker registry, the token, the gRPC
+//!   service.
 //! * [`storage`]: SQLite, the only code that touches the database.
 //! * [`progress`]: the progress bar or log lines.
 //! * [`export`]: `coevo export individuals`.
@@ -30,6 +35,7 @@ pub mod body_inspect;
 pub mod cli;
 pub mod dispatch;
 pub mod evaluator;
+pub mod execution;
 pub mod experiment;
 pub mod export;
 pub mod figure_style;
@@ -39,4 +45,5 @@ pub mod replay;
 pub mod report;
 pub mod robot_eval;
 pub mod robots;
+pub mod shutdown;
 pub mod storage;

@@ -2,15 +2,12 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coevo_common::evolve::{BodyMode, System};
-use coevo_common::scene::CollisionShapes;
 use coevo_coordinator::cli::{
-    BodyArg, BodyCommand, Cli, CollisionArg, Command, ConfigArgs, ExecutionArgs, ExportCommand,
-    FormatArg, SystemArg,
+    BodyCommand, Cli, Command, ConfigArgs, ExecutionArgs, ExportCommand, FormatArg,
 };
-use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, service};
-use coevo_coordinator::evaluator::{LocalEvaluator, RemoteEvaluator};
-use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_coordinator::evaluator;
+use coevo_coordinator::execution::{self, DispatchFile, ExecutionConfig};
+use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig};
 use coevo_coordinator::experiment::{driver, study_plan};
 use coevo_coordinator::progress::{Progress, ProgressMode};
 use coevo_coordinator::storage::Store;
@@ -36,7 +33,7 @@ fn run(cli: Cli) -> Result<()> {
                     query,
                     seed,
                     limits,
-                } => body_inspect::random(query.into(), seed, limits.max_modules as usize),
+                } => body_inspect::random(query, seed, limits.max_modules as usize),
                 BodyCommand::Draw { tree, out, caption } => {
                     let tree = body_inspect::read_tree(&tree)?;
                     coevo_coordinator::body_drawing::write(&out, &tree, caption)?;
@@ -44,10 +41,7 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 BodyCommand::Mjcf { tree, collision } => {
                     let tree = body_inspect::read_tree(&tree)?;
-                    let shapes = match collision {
-                        CollisionArg::Full => CollisionShapes::Full,
-                        CollisionArg::Plate => CollisionShapes::Plate,
-                    };
+                    let shapes = collision;
                     print!(
                         "{}",
                         coevo_common::mjcf::to_mjcf(
@@ -62,9 +56,7 @@ fn run(cli: Cli) -> Result<()> {
                     genome,
                     query,
                     limits,
-                } => {
-                    body_inspect::develop_file(&genome, query.into(), limits.max_modules as usize)?
-                }
+                } => body_inspect::develop_file(&genome, query, limits.max_modules as usize)?,
             };
             print_json(&value)
         }
@@ -87,19 +79,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => {
             let overrides = |c: &mut ExperimentConfig| {
                 if let Some(q) = args.query {
-                    c.query = q.into();
+                    c.query = q;
                 }
                 if let Some(s) = args.system {
-                    c.system = match s {
-                        SystemArg::Lamarckian => System::Lamarckian,
-                        SystemArg::Darwinian => System::Darwinian,
-                    };
+                    c.system = s;
                 }
                 if let Some(b) = args.body {
-                    c.body = match b {
-                        BodyArg::Evolving => BodyMode::Evolving,
-                        BodyArg::Frozen => BodyMode::Frozen,
-                    };
+                    c.body = b;
                 }
             };
             experiment_command(&args.config, &args.execution, &args.db, |base| {
@@ -193,52 +179,65 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-/// Creates (or, with --resume, opens) the database, then drives every run to its end.
+/// Sets up the experiment, runs it until done or the first SIGTERM/SIGINT, says how it ended.
 fn experiment_command(
     config: &ConfigArgs,
     execution: &ExecutionArgs,
     db: &Path,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<()> {
-    let store = if execution.resume {
-        Store::open(db)?
-    } else {
-        let preset: Preset = config.preset.parse().map_err(anyhow::Error::msg)?;
-        let mut base = match &config.config {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read {}", path.display()))?;
-                ExperimentConfig::from_toml(preset, &text)
-                    .with_context(|| format!("{}", path.display()))?
-            }
-            None => preset.config(),
-        };
-        if let Some(seed) = config.seed {
-            base.seed = seed;
-        }
-        let runs = plan(base)?;
-        let store = Store::create(db)?;
-        for (repetition, c) in &runs {
-            store.add_run(*repetition, c)?;
-        }
-        store
-    };
-    let threads = execution
-        .threads
-        .unwrap_or_else(LocalEvaluator::available_threads);
+    let mut execution = execution.clone();
+    let mut experiment_toml = None;
+    if let Some(path) = &config.config {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let (dispatch, rest) =
+            DispatchFile::split(&text).with_context(|| format!("{}", path.display()))?;
+        dispatch.fill(&mut execution);
+        experiment_toml = rest;
+    }
+    let settings = ExecutionConfig::try_from(&execution)?;
+    let store = execution::open_experiment(
+        config,
+        experiment_toml.as_deref(),
+        execution.resume,
+        db,
+        plan,
+    )
+    .with_context(|| match &config.config {
+        Some(p) => p.display().to_string(),
+        None => db.display().to_string(),
+    })?;
     let (total, stored) = driver::job_counts(&store)?;
     let mut progress = Progress::new(ProgressMode::detect(execution.quiet), total, stored);
-    tracing::info!(db = %db.display(), threads, total, stored, "starting");
-    let summary = match &execution.listen {
-        None => driver::drive(&store, &LocalEvaluator::new(threads), &mut progress)?,
-        Some(addr) => serve_and_drive(&store, execution, addr, threads, &mut progress)?,
-    };
+    tracing::info!(db = %db.display(), threads = settings.local_threads, total, stored, "starting");
+    let executed = execution::run(
+        &settings,
+        &store,
+        &mut progress,
+        evaluator::science(),
+        first_signal_then_exit_on_second(),
+    )?;
+    let summary = &executed.summary;
+    drop(store);
+    if summary.interrupted {
+        let mut resume = format!("coevo run --resume --db {}", db.display());
+        if let Some(listen) = &execution.listen {
+            resume.push_str(&format!(" --listen {listen}"));
+        }
+        eprintln!(
+            "stopped: {} individuals stored by this session ({} failed), the database is closed and consistent; continue with: {resume} (plus your other flags)",
+            summary.evaluated, summary.failed
+        );
+        return Ok(());
+    }
     if !execution.quiet {
         println!(
-            "done: {} run(s), {} individuals evaluated now ({} stored before), {} simulations; results in {}",
+            "done: {} run(s), {} individuals evaluated now ({} stored before, {} failed), {} simulations; results in {}",
             summary.runs,
             summary.evaluated,
             stored,
+            summary.failed,
             summary.simulations,
             db.display()
         );
@@ -256,66 +255,17 @@ fn experiment_command(
     Ok(())
 }
 
-/// Serves jobs to remote workers on `addr` while the driver runs the experiment.
-fn serve_and_drive(
-    store: &Store,
-    execution: &ExecutionArgs,
-    addr: &str,
-    threads: usize,
-    progress: &mut Progress,
-) -> Result<driver::DriveSummary> {
-    let token = match &execution.token_file {
-        Some(path) => Some(
-            std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read the token file {}", path.display()))?
-                .trim()
-                .to_string(),
-        ),
-        None => None,
-    };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    let listener = runtime
-        .block_on(tokio::net::TcpListener::bind(addr))
-        .with_context(|| format!("cannot listen on {addr}"))?;
-    let bound = listener.local_addr()?;
-    if !execution.quiet {
-        eprintln!("coordinator listening on {bound}");
-    }
-    tracing::info!(%bound, "listening");
-    // Job ids of successive coordinator processes differ, so a restarted coordinator never
-    // takes a result for a job its predecessor handed out.
-    let epoch = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(1, |d| d.as_millis() as u64 & 0xFF_FFFF);
-    let dispatch = Dispatch::new(DispatchConfig::default(), epoch);
-    progress.watch_workers(dispatch.clone());
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let tls = match (&execution.tls_cert, &execution.tls_key) {
-        (Some(cert), Some(key)) => Some(service::TlsIdentity {
-            cert_pem: std::fs::read(cert)
-                .with_context(|| format!("cannot read {}", cert.display()))?,
-            key_pem: std::fs::read(key)
-                .with_context(|| format!("cannot read {}", key.display()))?,
-        }),
-        _ => None,
-    };
-    let server = runtime.spawn(service::serve(
-        dispatch.clone(),
-        listener,
-        token,
-        tls,
-        async move {
-            let _ = stopped.await;
-        },
-    ));
-    let local = execution.local_threads.unwrap_or(threads);
-    let summary = driver::drive(store, &RemoteEvaluator::new(dispatch, local), progress);
-    let _ = stop.send(());
-    let _ = runtime.block_on(server);
-    Ok(summary?)
+/// Resolves on the first SIGTERM or SIGINT; the second exits the process at once (status
+/// 130). Every stored row is complete either way: each is its own transaction.
+async fn first_signal_then_exit_on_second() {
+    coevo_coordinator::shutdown::signal().await;
+    tokio::spawn(async {
+        coevo_coordinator::shutdown::signal().await;
+        eprintln!(
+            "second signal: exiting now (every stored row is complete; continue with --resume)"
+        );
+        std::process::exit(130);
+    });
 }
 
 fn print_eval(r: &serde_json::Value) {

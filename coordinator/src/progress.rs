@@ -43,6 +43,7 @@ pub struct Progress {
     sum: f64,
     count: u64,
     stage: String,
+    failed: u64,
     dispatch: Option<std::sync::Arc<crate::dispatch::Dispatch>>,
 }
 
@@ -74,6 +75,7 @@ impl Progress {
             sum: 0.0,
             count: 0,
             stage: String::new(),
+            failed: 0,
             dispatch: None,
         }
     }
@@ -91,9 +93,16 @@ impl Progress {
         self.stage = stage;
     }
 
-    /// One job finished.
-    pub fn job_done(&mut self, fitness: f64, simulations: u64, simulated_seconds: f64) {
+    /// One job finished (`failed`: it is stored as failed).
+    pub fn job_done(
+        &mut self,
+        failed: bool,
+        fitness: f64,
+        simulations: u64,
+        simulated_seconds: f64,
+    ) {
         self.done += 1;
+        self.failed += u64::from(failed);
         self.simulations += simulations;
         self.simulated_seconds += simulated_seconds;
         if fitness.is_finite() {
@@ -102,7 +111,7 @@ impl Progress {
             self.count += 1;
         }
         let elapsed = self.start.elapsed().as_secs_f64().max(1e-9);
-        let summary = format!(
+        let mut summary = format!(
             "{:.1} evals/s, {:.0} sim s/s, best {:.3}, mean {:.3}",
             self.simulations as f64 / elapsed,
             self.simulated_seconds / elapsed,
@@ -113,6 +122,19 @@ impl Progress {
                 0.0
             }
         );
+        if self.failed > 0 {
+            summary.push_str(&format!(", {} failed", self.failed));
+        }
+        if let Some(d) = &self.dispatch {
+            let s = d.status();
+            let slots: u32 = s.workers.iter().map(|w| w.slots).sum();
+            summary.push_str(&format!(
+                ", {} worker(s) with {slots} slot(s), {} queued, {} running",
+                s.workers.len(),
+                s.jobs.queued,
+                s.jobs.running
+            ));
+        }
         match self.mode {
             ProgressMode::Bar => {
                 if let Some(b) = &self.bar {

@@ -27,6 +27,8 @@ spec:
       labels:
         app: coevo-coordinator
     spec:
+      # SIGTERM stops leasing and waits up to --drain-timeout-secs for the results in flight.
+      terminationGracePeriodSeconds: 90
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -40,10 +42,11 @@ spec:
             - |
               if [ -s /data/study.sqlite ]; then
                 exec coevo study --resume --db /data/study.sqlite --listen 0.0.0.0:50051 \
-                  --local-threads 0 --token-file /secrets/token
+                  --local-threads 0 --token-file /secrets/token --drain-timeout-secs 60
               else
                 exec coevo study --preset paper --runs 10 --seed 1 --db /data/study.sqlite \
-                  --listen 0.0.0.0:50051 --local-threads 0 --token-file /secrets/token
+                  --listen 0.0.0.0:50051 --local-threads 0 --token-file /secrets/token \
+                  --drain-timeout-secs 60
               fi
           ports:
             - containerPort: 50051

@@ -133,3 +133,39 @@ pub fn decode_cpu_seconds(seconds: f64) -> Result<f64, WireError> {
         })
     }
 }
+
+/// A stable 64-bit digest (FNV-1a) of byte strings, each length-prefixed: the same bytes give
+/// the same digest on every machine and build. The coordinator derives job ids from it (so a
+/// restarted coordinator recognises its predecessor's jobs, and another study's are unknown to
+/// it) and compares results by it.
+pub fn digest(parts: &[&[u8]]) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut h = OFFSET;
+    let mut eat = |b: u8| {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(PRIME);
+    };
+    for part in parts {
+        for b in (part.len() as u64).to_le_bytes() {
+            eat(b);
+        }
+        for &b in *part {
+            eat(b);
+        }
+    }
+    h
+}
+
+#[cfg(test)]
+mod digest_tests {
+    use super::digest;
+
+    #[test]
+    fn digests_are_stable_and_separate_parts() {
+        // Fixed forever (computed independently: FNV-1a 64 of 5u64 LE then b"coevo").
+        assert_eq!(digest(&[b"coevo"]), 0x9f65_d4e6_b89e_6172);
+        assert_ne!(digest(&[b"ab", b"c"]), digest(&[b"a", b"bc"]));
+        assert_ne!(digest(&[b"job"]), digest(&[b"jo"]));
+    }
+}

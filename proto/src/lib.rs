@@ -8,6 +8,8 @@
 //!
 //! * [`v1`]: the generated messages, client and server.
 //! * [`convert`]: wire bytes to and from `Job` and `JobResult`, with validation.
+//! * [`outcome`]: the typed outcome of a job ([`outcome::Evaluated`] or
+//!   [`outcome::JobFailure`]), the same on the worker, the wire, the dispatch and in storage.
 
 /// The generated code of package `coevo.v1`.
 #[allow(missing_docs, clippy::all, clippy::pedantic)]
@@ -16,9 +18,12 @@ pub mod v1 {
 }
 
 pub mod convert;
+pub mod outcome;
 
-/// The protocol version this build speaks (0 means unset on the wire).
-pub const PROTOCOL_VERSION: u32 = 1;
+/// The protocol version this build speaks (0 means unset on the wire). Version 2: heartbeats
+/// list the jobs they renew (`running_jobs`), failures are typed, results are accepted from
+/// any worker. A version-1 worker is refused at registration with both versions named.
+pub const PROTOCOL_VERSION: u32 = 2;
 /// The job encoding version.
 pub const JOB_FORMAT: u32 = 1;
 /// The result encoding version.

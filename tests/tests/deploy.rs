@@ -161,6 +161,18 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
             db.starts_with("/data/"),
             "the database is on the data volume"
         );
+        // A stop drains: the grace period outlasts the drain.
+        let drain: u64 = flag_value(argv, "--drain-timeout-secs")
+            .expect("--drain-timeout-secs")
+            .parse()
+            .unwrap();
+        let grace = set["spec"]["template"]["spec"]["terminationGracePeriodSeconds"]
+            .as_u64()
+            .expect("a termination grace period");
+        assert!(
+            grace > drain,
+            "the coordinator's grace period ({grace} s) outlasts its drain ({drain} s)"
+        );
     }
     let secret_key = secret[0]["stringData"]
         .as_mapping()
@@ -261,9 +273,23 @@ fn the_compose_file_matches_the_binaries() {
     let c = &services["coordinator"];
     let lines = command_lines(&strings(&c["entrypoint"]), &strings(&c["command"]));
     assert_eq!(lines.len(), 2, "a fresh start and a resume");
+    let coordinator_grace: u64 = c["stop_grace_period"]
+        .as_str()
+        .expect("the coordinator's stop_grace_period")
+        .trim_end_matches('s')
+        .parse()
+        .unwrap();
     for argv in &lines {
         checked += check_flags(argv, "compose.yaml coordinator");
         assert_eq!(port_of(flag_value(argv, "--listen").unwrap()), 50051);
+        let drain: u64 = flag_value(argv, "--drain-timeout-secs")
+            .expect("--drain-timeout-secs")
+            .parse()
+            .unwrap();
+        assert!(
+            coordinator_grace > drain,
+            "the coordinator's stop grace outlasts its drain"
+        );
     }
     let w = &services["worker"];
     let argv: Vec<String> = std::iter::once("coevo-worker".to_string())

@@ -76,7 +76,9 @@ fn sigterm_drains_a_worker_its_job_arrives_and_it_exits_0() {
     assert!(status.success(), "a drained worker exits 0: {status:?}");
     assert!(
         stored(&db) > before,
-        "the drained worker's job was not stored"
+        "the drained worker's job was not stored; its log:\n{}\nthe coordinator's:\n{}",
+        log_of(dir.path(), "worker-0"),
+        log_of(dir.path(), "coordinator")
     );
     // Another worker finishes the run.
     let mut b = start_worker(port, &token);
@@ -129,16 +131,22 @@ fn a_worker_without_the_right_token_is_refused_and_says_why() {
     let _ = coordinator.wait();
 }
 
+/// A self-signed certificate for `localhost` and its key, as PEM files in `dir`.
+fn self_signed(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let key = rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
+    let cert = dir.join("cert.pem");
+    let private = dir.join("key.pem");
+    std::fs::write(&cert, key.cert.pem()).unwrap();
+    std::fs::write(&private, key.signing_key.serialize_pem()).unwrap();
+    (cert, private)
+}
+
 #[test]
 fn workers_reach_a_tls_coordinator_and_give_the_same_results() {
     let dir = tempfile::tempdir().unwrap();
     let reference = local_reference(dir.path());
     let token = token_file(dir.path(), "s3cret");
-    let key = rcgen::generate_simple_self_signed(vec!["localhost".to_string()]).unwrap();
-    let cert = dir.path().join("cert.pem");
-    let private = dir.path().join("key.pem");
-    std::fs::write(&cert, key.cert.pem()).unwrap();
-    std::fs::write(&private, key.signing_key.serialize_pem()).unwrap();
+    let (cert, private) = self_signed(dir.path());
     let db = dir.path().join("tls.sqlite");
     let port = free_port();
     let mut coordinator = command("coevo")
@@ -182,4 +190,250 @@ fn workers_reach_a_tls_coordinator_and_give_the_same_results() {
     let _ = worker.kill();
     let _ = worker.wait();
     assert_eq!(export(&db), reference);
+}
+
+/// A smoke run with `generations = 8` (27 jobs, long enough to pause or stop it midway),
+/// served to workers on loopback: its directory, reference export and coordinator.
+struct EightGenerations {
+    dir: tempfile::TempDir,
+    reference: String,
+    total: usize,
+    token: std::path::PathBuf,
+    db: std::path::PathBuf,
+    port: u16,
+    coordinator: std::process::Child,
+}
+
+impl EightGenerations {
+    fn start() -> EightGenerations {
+        let dir = tempfile::tempdir().unwrap();
+        let config = dir.path().join("gen8.toml");
+        std::fs::write(&config, "generations = 8\n").unwrap();
+        let config = config.to_string_lossy().into_owned();
+        let smoke = [
+            "run", "--preset", "smoke", "--seed", "7", "--config", &config,
+        ];
+        let reference = local_export(dir.path(), "local8", &smoke);
+        let token = token_file(dir.path(), "s3cret");
+        let db = dir.path().join("served.sqlite");
+        let port = free_port();
+        let coordinator = start_serving(&smoke, &db, port, &token, &[]);
+        EightGenerations {
+            total: reference.lines().count() - 1,
+            reference,
+            token,
+            db,
+            port,
+            coordinator,
+            dir,
+        }
+    }
+
+    fn worker(&self, name: &str, threads: u32) -> std::process::Child {
+        let url = format!("http://127.0.0.1:{}", self.port);
+        start_worker_at(self.dir.path(), name, &url, &self.token, threads)
+    }
+}
+
+#[test]
+fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let started = std::time::Instant::now();
+    let reference = local_study_reference(dir.path());
+    let local_seconds = started.elapsed().as_secs_f64();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("faulty.sqlite");
+    let port = free_port();
+    // Drops, resets and delays on a fixed schedule, between the coordinator and both workers.
+    let proxy = coevo_tests::fault_proxy::FaultProxy::start(
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        coevo_tests::fault_proxy::FaultConfig {
+            seed: 11,
+            drop_per_mille: 4,
+            reset_per_mille: 4,
+            delay_per_mille: 30,
+            max_delay_ms: 400,
+            min_connection_ms: 300,
+        },
+    );
+    let started = std::time::Instant::now();
+    let study = ["study", "--preset", "smoke", "--runs", "1", "--seed", "7"];
+    let mut coordinator = start_serving(&study, &db, port, &token, &[]);
+    let url = format!("http://127.0.0.1:{}", proxy.port());
+    let mut a = start_worker_at(dir.path(), "a", &url, &token, 2);
+    let mut b = start_worker_at(dir.path(), "b", &url, &token, 2);
+    let status = wait_exit(&mut coordinator, Duration::from_secs(600));
+    let faulty_seconds = started.elapsed().as_secs_f64();
+    for w in [&mut a, &mut b] {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+    let stats = proxy.stats();
+    let log = log_of(dir.path(), "coordinator");
+    assert!(status.expect("the study finished").success(), "{log}");
+    assert_eq!(export(&db), reference, "the network changed the results");
+    // The faults did happen.
+    assert!(
+        stats.connections_dropped + stats.connections_reset > 0,
+        "{stats:?}"
+    );
+    assert!(stats.chunks_delayed > 0, "{stats:?}");
+    assert!(stats.connections > 2, "workers reconnected: {stats:?}");
+    eprintln!(
+        "fault-proxy study: {faulty_seconds:.1} s (local {local_seconds:.1} s); proxy {stats:?}"
+    );
+}
+
+#[test]
+fn a_coordinator_paused_three_times_gives_the_local_results() {
+    let mut run = EightGenerations::start();
+    let mut w = run.worker("w", 2);
+    for quarter in 1..=3 {
+        assert!(
+            wait_until(LONG, || stored(&run.db) >= run.total * quarter / 4),
+            "no progress"
+        );
+        signal(&run.coordinator, "-STOP");
+        std::thread::sleep(Duration::from_secs(5));
+        signal(&run.coordinator, "-CONT");
+    }
+    let status = wait_exit(&mut run.coordinator, LONG);
+    let _ = w.kill();
+    let _ = w.wait();
+    let log = log_of(run.dir.path(), "coordinator");
+    assert!(status.expect("the run finished").success(), "{log}");
+    assert_eq!(
+        export(&run.db),
+        run.reference,
+        "the pauses changed the results\n{log}"
+    );
+    assert!(
+        log.contains("stalled"),
+        "the coordinator noticed its stalls:\n{log}"
+    );
+    assert!(!log.contains("poison"), "{log}");
+}
+
+#[test]
+fn sigterm_stops_the_coordinator_cleanly_and_resume_finishes_identically() {
+    let mut run = EightGenerations::start();
+    let mut a = run.worker("a", 2);
+    let mut b = run.worker("b", 1);
+    assert!(
+        wait_until(LONG, || stored(&run.db) >= run.total / 3),
+        "no progress"
+    );
+    terminate(&run.coordinator);
+    let status = wait_exit(&mut run.coordinator, LONG).expect("the coordinator stopped");
+    let log = log_of(run.dir.path(), "coordinator");
+    assert!(status.success(), "SIGTERM exits 0: {status:?}\n{log}");
+    assert!(log.contains("continue with: coevo run --resume"), "{log}");
+    assert!(
+        stored(&run.db) < run.total,
+        "the run finished before the stop"
+    );
+    // The workers are still there and reconnect to the resumed coordinator.
+    let mut coordinator = start_coordinator(&run.db, run.port, &run.token, true);
+    let status = wait_exit(&mut coordinator, LONG).expect("the resumed run finished");
+    for w in [&mut a, &mut b] {
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+    assert!(
+        status.success(),
+        "{}",
+        log_of(run.dir.path(), "coordinator")
+    );
+    assert_eq!(export(&run.db), run.reference);
+}
+
+#[test]
+fn a_plain_http_worker_is_refused_by_a_tls_coordinator_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let (cert, private) = self_signed(dir.path());
+    let db = dir.path().join("tls.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator_with(
+        &db,
+        port,
+        &token,
+        false,
+        &[
+            "--tls-cert",
+            &cert.to_string_lossy(),
+            "--tls-key",
+            &private.to_string_lossy(),
+        ],
+    );
+    let mut worker = start_worker_at(
+        dir.path(),
+        "plain",
+        &format!("http://127.0.0.1:{port}"),
+        &token,
+        1,
+    );
+    let status = wait_exit(&mut worker, LONG).expect("the worker gives up");
+    let log = log_of(dir.path(), "plain");
+    assert_eq!(status.code(), Some(5), "{log}");
+    assert!(
+        log.contains("serves TLS") && log.contains("https://"),
+        "{log}"
+    );
+    assert_eq!(stored(&db), 0);
+    let _ = coordinator.kill();
+    let _ = coordinator.wait();
+}
+
+#[test]
+fn insecure_settings_are_refused_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("x.sqlite");
+    let db = db.to_string_lossy();
+    // Reachable from other machines without a token.
+    let out = coevo(&[
+        "run",
+        "--preset",
+        "smoke",
+        "--listen",
+        "0.0.0.0:0",
+        "--db",
+        &db,
+        "--quiet",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("without a token") && err.contains("--insecure"),
+        "{err}"
+    );
+    assert!(!std::path::Path::new(&*db).exists(), "nothing was created");
+    // An empty token file is an error, for the coordinator and for a worker.
+    let empty = dir.path().join("empty");
+    std::fs::write(&empty, "\n").unwrap();
+    let out = coevo(&[
+        "run",
+        "--preset",
+        "smoke",
+        "--listen",
+        "127.0.0.1:0",
+        "--token-file",
+        &empty.to_string_lossy(),
+        "--db",
+        &db,
+        "--quiet",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is empty"));
+    let out = command("coevo-worker")
+        .args([
+            "--coordinator",
+            "http://127.0.0.1:1",
+            "--token-file",
+            &empty.to_string_lossy(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is empty"));
 }

@@ -1,8 +1,10 @@
 //! The protocol's refusals, spoken by a raw gRPC client to a real coordinator: version
 //! mismatches, unknown and stale jobs, malformed and oversized messages, and a few thousand
-//! random or mutated messages, after which the coordinator still serves correctly.
+//! random invalid messages (reports among them that reach payload decoding: valid leases with
+//! garbage payloads), each answered with an error status, with nothing stored; after them
+//! the coordinator still serves correctly.
 
-use coevo_common::rng::{below, from_u64, uniform};
+use coevo_common::rng::{below, from_u64};
 use coevo_proto::v1::coordinator_client::CoordinatorClient;
 use coevo_proto::v1::*;
 use coevo_tests::*;
@@ -47,7 +49,12 @@ fn register(protocol: u32, science: u32) -> RegisterRequest {
         slots: 1,
         protocol_version: protocol,
         science_version: science,
+        previous_worker_id: String::new(),
     }
+}
+
+fn garbage(rng: &mut coevo_common::rng::ScienceRng, max: usize) -> Vec<u8> {
+    (0..below(rng, max)).map(|_| rng.next_u64() as u8).collect()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -57,30 +64,29 @@ async fn refusals_are_clear_and_change_nothing() {
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("p.sqlite");
     let port = free_port();
-    let mut coordinator = start_coordinator(&db, port, &token, false);
+    // The probe is a single worker: without a high failure limit its garbage would make the
+    // jobs it holds poison (that rule is tested in the dispatch's unit tests).
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--poison-failures", "1000"]);
     let mut c = client(port).await;
+    let p = coevo_proto::PROTOCOL_VERSION;
+    let science = coevo_common::SCIENCE_VERSION;
 
-    // Versions.
-    let e = c
-        .register(register(99, coevo_common::SCIENCE_VERSION))
-        .await
-        .unwrap_err();
+    // Versions: both named.
+    let e = c.register(register(1, science)).await.unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(
-        e.message().contains("protocol 99") && e.message().contains("protocol 1"),
+        e.message().contains("protocol 1") && e.message().contains(&format!("protocol {p}")),
         "{}",
         e.message()
     );
-    let e = c
-        .register(register(coevo_proto::PROTOCOL_VERSION, 999))
-        .await
-        .unwrap_err();
+    let e = c.register(register(p, 999)).await.unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(e.message().contains("science 999"), "{}", e.message());
     let e = c
         .register(RegisterRequest {
             slots: 0,
-            ..register(1, 1)
+            ..register(p, science)
         })
         .await
         .unwrap_err();
@@ -88,10 +94,7 @@ async fn refusals_are_clear_and_change_nothing() {
 
     // A registered probe.
     let me = c
-        .register(register(
-            coevo_proto::PROTOCOL_VERSION,
-            coevo_common::SCIENCE_VERSION,
-        ))
+        .register(register(p, science))
         .await
         .unwrap()
         .into_inner()
@@ -120,25 +123,28 @@ async fn refusals_are_clear_and_change_nothing() {
             worker_id: "nobody".into(),
             state: 1,
             running: 0,
+            running_jobs: vec![],
         })
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::NotFound);
 
-    // Lease a real job, then misreport it.
+    // Lease a real job, then report garbage for it: refused, and that attempt failed (a
+    // failure report for it afterwards is stale: the lease has moved on).
+    let fetch = |worker: String| FetchJobsRequest {
+        worker_id: worker,
+        free_slots: 1,
+        wait_ms: 5000,
+    };
     let jobs = c
-        .fetch_jobs(FetchJobsRequest {
-            worker_id: me.clone(),
-            free_slots: 1,
-            wait_ms: 5000,
-        })
+        .fetch_jobs(fetch(me.clone()))
         .await
         .unwrap()
         .into_inner()
         .jobs;
     assert_eq!(jobs.len(), 1);
-    let job = &jobs[0];
-    assert!(coevo_proto::convert::decode_job(job.job_format, &job.job, &job.brain).is_ok());
+    let job = jobs[0].clone();
+    let decoded = coevo_proto::convert::decode_job(job.job_format, &job.job, &job.brain).unwrap();
     let e = c
         .report_result(report(
             job.job_id,
@@ -148,15 +154,20 @@ async fn refusals_are_clear_and_change_nothing() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
+    let failure = Failure {
+        kind: "evaluation".into(),
+        message: "x".into(),
+        retryable: false,
+    };
     let stale = c
         .report_result(report(
             job.job_id,
-            job.attempt + 7,
-            report_result_request::Outcome::Result(b"{}".to_vec()),
+            job.attempt,
+            report_result_request::Outcome::Failure(failure.clone()),
         ))
-        .await;
-    // A wrong attempt: ignored as stale.
-    let stale = stale.unwrap().into_inner();
+        .await
+        .unwrap()
+        .into_inner();
     assert!(!stale.accepted && stale.note.contains("stale"), "{stale:?}");
     // An oversized message.
     let huge = vec![b'x'; 20 * 1024 * 1024];
@@ -175,81 +186,149 @@ async fn refusals_are_clear_and_change_nothing() {
         ),
         "{e}"
     );
+    // A result that decodes but carries an impossible CPU time: refused after decoding.
+    let mut valid = coevo_common::evaluate::placeholder(&decoded);
+    valid.invalid = false;
+    let valid = coevo_proto::convert::encode_result(&valid);
 
-    // A few thousand random or mutated messages.
+    // A few thousand invalid messages, each refused with an error status.
     let mut rng = from_u64(42);
+    let mut reached_decoding = 0;
     for i in 0..3000u32 {
-        let worker = if below(&mut rng, 2) == 0 {
-            format!("w{}", rng.next_u64())
-        } else {
-            "nobody".into()
-        };
-        let bytes: Vec<u8> = (0..below(&mut rng, 64))
-            .map(|_| rng.next_u64() as u8)
-            .collect();
-        let r = match i % 5 {
+        let unknown = format!("w{}", rng.next_u64());
+        let r = match i % 6 {
             0 => c
-                .register(RegisterRequest {
-                    worker_name: String::from_utf8_lossy(&bytes).into_owned(),
-                    slots: below(&mut rng, 10_000) as u32,
-                    protocol_version: below(&mut rng, 3) as u32,
-                    science_version: below(&mut rng, 3) as u32,
+                .register(match below(&mut rng, 4) {
+                    0 => RegisterRequest {
+                        slots: [0, 4097, u32::MAX][below(&mut rng, 3)],
+                        ..register(p, science)
+                    },
+                    1 => register(p + 1 + below(&mut rng, 5) as u32, science),
+                    2 => register(p, science + 1 + below(&mut rng, 5) as u32),
+                    _ => RegisterRequest {
+                        worker_name: format!(
+                            "bad\u{0}{}",
+                            String::from_utf8_lossy(&garbage(&mut rng, 8))
+                        ),
+                        ..register(p, science)
+                    },
                 })
                 .await
                 .map(|_| ()),
             1 => c
-                .fetch_jobs(FetchJobsRequest {
-                    worker_id: worker,
-                    free_slots: below(&mut rng, 5) as u32,
-                    wait_ms: 0,
+                .fetch_jobs(match below(&mut rng, 3) {
+                    0 => FetchJobsRequest {
+                        wait_ms: 0,
+                        ..fetch(unknown)
+                    },
+                    1 => FetchJobsRequest {
+                        free_slots: 0,
+                        wait_ms: 0,
+                        ..fetch(me.clone())
+                    },
+                    _ => FetchJobsRequest {
+                        wait_ms: 0,
+                        ..fetch(String::new())
+                    },
                 })
                 .await
                 .map(|_| ()),
-            2 => c
-                .report_result(ReportResultRequest {
-                    worker_id: if uniform(&mut rng) < 0.5 {
-                        me.clone()
-                    } else {
-                        worker
+            2 => {
+                // A report for a job the probe holds, reaching payload decoding: garbage, a
+                // result in another format, or a bad CPU time. Each fails that attempt.
+                let held = c
+                    .fetch_jobs(fetch(me.clone()))
+                    .await
+                    .unwrap()
+                    .into_inner()
+                    .jobs;
+                let j = held.first().expect("a queued job");
+                reached_decoding += 1;
+                let mut r = report(
+                    j.job_id,
+                    j.attempt,
+                    report_result_request::Outcome::Result(garbage(&mut rng, 200)),
+                );
+                match below(&mut rng, 3) {
+                    0 => {}
+                    1 => {
+                        r.outcome = Some(report_result_request::Outcome::Result(valid.clone()));
+                        r.result_format = 2 + below(&mut rng, 5) as u32;
+                    }
+                    _ => {
+                        r.outcome = Some(report_result_request::Outcome::Result(valid.clone()));
+                        r.cpu_seconds = [-1.0, f64::NAN, f64::INFINITY][below(&mut rng, 3)];
+                    }
+                }
+                c.report_result(r).await.map(|_| ())
+            }
+            3 => {
+                // Reports that do not decode as reports: an unknown failure kind, no outcome,
+                // a job nobody handed out.
+                let mut r = report(
+                    job.job_id,
+                    job.attempt,
+                    report_result_request::Outcome::Failure(Failure {
+                        kind: String::from_utf8_lossy(&garbage(&mut rng, 12)).into_owned() + "?",
+                        ..failure.clone()
+                    }),
+                );
+                match below(&mut rng, 3) {
+                    0 => {}
+                    1 => r.outcome = None,
+                    _ => r.job_id = rng.next_u64(),
+                }
+                c.report_result(r).await.map(|_| ())
+            }
+            4 => c
+                .heartbeat(match below(&mut rng, 3) {
+                    0 => HeartbeatRequest {
+                        worker_id: unknown,
+                        state: 1,
+                        running: 0,
+                        running_jobs: vec![],
                     },
-                    job_id: if uniform(&mut rng) < 0.5 {
-                        job.job_id
-                    } else {
-                        rng.next_u64()
+                    1 => HeartbeatRequest {
+                        worker_id: me.clone(),
+                        state: [0, 3, -1, 99][below(&mut rng, 4)],
+                        running: 0,
+                        running_jobs: vec![],
                     },
-                    attempt: 1000 + below(&mut rng, 5) as u32,
-                    outcome: match below(&mut rng, 3) {
-                        0 => Some(report_result_request::Outcome::Result(bytes)),
-                        1 => Some(report_result_request::Outcome::Failure(Failure {
-                            kind: "x".into(),
-                            message: "y".into(),
-                            retryable: false,
-                        })),
-                        _ => None,
+                    _ => HeartbeatRequest {
+                        worker_id: me.clone(),
+                        state: 1,
+                        running: 0,
+                        running_jobs: (0..5000).collect(),
                     },
-                    result_format: below(&mut rng, 3) as u32,
-                    cpu_seconds: [0.0, 2.5, -1.0, f64::NAN, f64::INFINITY]
-                        [below(&mut rng, 5) as usize],
-                })
-                .await
-                .map(|_| ()),
-            3 => c
-                .heartbeat(HeartbeatRequest {
-                    worker_id: worker,
-                    state: below(&mut rng, 5) as i32,
-                    running: 0,
                 })
                 .await
                 .map(|_| ()),
             _ => c
-                .deregister(DeregisterRequest { worker_id: worker })
+                .deregister(DeregisterRequest {
+                    worker_id: if below(&mut rng, 2) == 0 {
+                        unknown
+                    } else {
+                        String::new()
+                    },
+                })
                 .await
                 .map(|_| ()),
         };
-        // Every message gets an answer; none brings the service down.
-        let _ = r;
+        let e = r.expect_err("an invalid message was accepted");
+        assert!(
+            matches!(
+                e.code(),
+                Code::InvalidArgument | Code::NotFound | Code::FailedPrecondition
+            ),
+            "message {i}: {e}"
+        );
     }
-    // Give the probe's lease back and let real workers finish: the results are unchanged.
+    assert!(
+        reached_decoding >= 500,
+        "reports reached payload decoding {reached_decoding} times"
+    );
+    assert_eq!(stored(&db), 0, "the fuzz stored something");
+    // Give the probe's leases back and let real workers finish: the results are unchanged.
     c.deregister(DeregisterRequest {
         worker_id: me.clone(),
     })

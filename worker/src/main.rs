@@ -54,6 +54,7 @@ fn main() {
         let code = match e.downcast_ref::<WorkerError>() {
             Some(WorkerError::Unauthenticated(_)) => 3,
             Some(WorkerError::Refused(_)) => 4,
+            Some(WorkerError::TlsMismatch(_)) => 5,
             _ => 1,
         };
         std::process::exit(code);
@@ -63,12 +64,16 @@ fn main() {
 fn main_inner() -> Result<()> {
     let args = Args::parse();
     let token = match &args.token_file {
-        Some(p) => Some(
-            std::fs::read_to_string(p)
+        Some(p) => {
+            let token = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read the token file {}", p.display()))?
                 .trim()
-                .to_string(),
-        ),
+                .to_string();
+            if token.is_empty() {
+                anyhow::bail!("the token file {} is empty", p.display());
+            }
+            Some(token)
+        }
         None => None,
     };
     let threads = args
@@ -95,7 +100,7 @@ fn main_inner() -> Result<()> {
         std::process::exit(if ok { 0 } else { 1 });
     }
     let coordinator = args.coordinator.clone().unwrap_or_default();
-    runtime.block_on(async move {
+    let ran = runtime.block_on(async move {
         let health = match &args.health_listen {
             Some(addr) => {
                 let l = tokio::net::TcpListener::bind(addr)
@@ -126,8 +131,21 @@ fn main_inner() -> Result<()> {
                 _ = term.recv() => {}
                 _ = tokio::signal::ctrl_c() => {}
             }
+            // A second signal exits at once (the coordinator requeues what this worker held).
+            tokio::spawn(async move {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+                eprintln!("coevo-worker: second signal: exiting now");
+                std::process::exit(130);
+            });
         };
         run(config, health, shutdown).await?;
-        Ok(())
-    })
+        Ok::<(), anyhow::Error>(())
+    });
+    // An evaluation abandoned by a drain timeout must not hold the process: the runtime would
+    // otherwise wait for its blocking thread.
+    runtime.shutdown_timeout(Duration::from_millis(500));
+    ran
 }

@@ -15,8 +15,6 @@ use crate::genotype::body::BodyGenotype;
 use crate::genotype::cppn::CompiledCppn;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
-use std::fmt;
-use std::str::FromStr;
 
 /// How the CPPN is queried.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -28,34 +26,7 @@ pub enum QueryMechanism {
     Random,
 }
 
-impl QueryMechanism {
-    /// All mechanisms.
-    pub const ALL: [QueryMechanism; 2] = [QueryMechanism::Bfs, QueryMechanism::Random];
-
-    /// The name used in configurations and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            QueryMechanism::Bfs => "bfs",
-            QueryMechanism::Random => "random",
-        }
-    }
-}
-
-impl fmt::Display for QueryMechanism {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for QueryMechanism {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        QueryMechanism::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown query mechanism `{s}` (expected bfs or random)"))
-    }
-}
+crate::named_enum!(QueryMechanism, "query mechanism", { Bfs => "bfs", Random => "random" });
 
 /// How the CPPN's outputs are turned into a decision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

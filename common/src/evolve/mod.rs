@@ -40,6 +40,10 @@ pub enum BodyMode {
     Frozen,
 }
 
+crate::named_enum!(Survivors, "survivor selection", { ElitistHalf => "elitist-half", Plus => "plus" });
+crate::named_enum!(System, "evolution system", { Lamarckian => "lamarckian", Darwinian => "darwinian" });
+crate::named_enum!(BodyMode, "body mode", { Evolving => "evolving", Frozen => "frozen" });
+
 /// Orders fitnesses best first; non-finite values rank last.
 fn better(a: f64, b: f64) -> Ordering {
     let key = |f: f64| if f.is_finite() { f } else { f64::NEG_INFINITY };

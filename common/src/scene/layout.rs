@@ -49,15 +49,7 @@ pub enum CollisionShapes {
     Plate,
 }
 
-impl CollisionShapes {
-    /// The configuration name.
-    pub fn name(self) -> &'static str {
-        match self {
-            CollisionShapes::Full => "full",
-            CollisionShapes::Plate => "plate",
-        }
-    }
-}
+crate::named_enum!(CollisionShapes, "collision shape set", { Full => "full", Plate => "plate" });
 
 /// What a box is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

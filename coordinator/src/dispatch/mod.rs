@@ -1,36 +1,43 @@
-//! Dispatch: the queue of jobs with leases and the registry of workers, shared by the gRPC
-//! service, the in-process evaluation threads and the [`RemoteEvaluator`]
-//! (crate::evaluator::RemoteEvaluator) that hands the driver's batches over. Failures are
-//! data: a worker reports them as such, a lost lease is one, and a job that fails
-//! `max_attempts` times is returned to the driver as failed, which records it as invalid.
+//! Dispatch: the [`queue`] of jobs with leases and the [`registry`] of workers behind one
+//! mutex, shared by the gRPC [`service`], the coordinator's own evaluation threads and the
+//! evaluator (crate::evaluator::QueueEvaluator) that hands the driver's batches over. Failures
+//! are data ([`JobFailure`]): only failures somebody reports count toward a job's poison
+//! limit; leases lost to the network, to a worker that left or to a stall go back to the queue
+//! without counting. The reaper ([`Dispatch::reap`]) measures its own lag: after the
+//! coordinator itself was paused, every worker gets a grace period before anyone is reaped.
 //!
-//! All state sits behind one mutex held only for short, non-async critical sections.
+//! Critical sections are short and never await.
 
+pub mod auth;
+pub mod queue;
+pub mod registry;
 pub mod service;
 
-use crate::evaluator::Evaluated;
 use coevo_common::evaluate::Job;
-use std::collections::{BTreeSet, HashMap, VecDeque};
+use coevo_proto::convert;
+use coevo_proto::outcome::{Evaluated, JobFailure, JobOutcome};
+use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome};
+pub use queue::{JobId, Lease, WorkerId};
+use registry::WorkerRegistry;
+pub use registry::{LOCAL_WORKER, WorkerSummary};
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
-/// A job's id on the wire: unique within one coordinator process.
-pub type JobId = u64;
-
 /// What a batch's receiver gets: the job's index in the batch and its outcome.
-pub type Outcome = (usize, Result<Evaluated, String>);
+pub type Outcome = (usize, JobOutcome);
 
-/// Timing and retry settings.
-#[derive(Debug, Clone)]
+/// Timing and failure settings (`[dispatch]` in the configuration, or flags).
+#[derive(Debug, Clone, PartialEq)]
 pub struct DispatchConfig {
     /// How often workers heartbeat.
     pub heartbeat_interval: Duration,
-    /// A worker silent this long loses its leases.
+    /// A lease not renewed for this long, or a worker silent this long, is lost (its jobs go
+    /// back to the queue, without counting as failures).
     pub lease_timeout: Duration,
-    /// Attempts before a job is recorded as failed.
-    pub max_attempts: u32,
+    /// When a job that keeps failing is given up.
+    pub poison: PoisonRule,
 }
 
 impl Default for DispatchConfig {
@@ -38,8 +45,48 @@ impl Default for DispatchConfig {
         DispatchConfig {
             heartbeat_interval: Duration::from_millis(500),
             lease_timeout: Duration::from_millis(3000),
-            max_attempts: 3,
+            poison: PoisonRule {
+                workers: 2,
+                failures: 3,
+            },
         }
+    }
+}
+
+impl DispatchConfig {
+    /// Checks the settings, naming the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let hb = self.heartbeat_interval.as_millis();
+        let lt = self.lease_timeout.as_millis();
+        if !(50..=60_000).contains(&hb) {
+            return Err(format!(
+                "heartbeat_interval_ms = {hb} must be in 50..=60000"
+            ));
+        }
+        if lt < 3 * hb || lt > 3_600_000 {
+            return Err(format!(
+                "lease_timeout_ms = {lt} must be at least 3 x heartbeat_interval_ms ({}) and at most 3600000",
+                3 * hb
+            ));
+        }
+        if !(1..=100).contains(&self.poison.workers) {
+            return Err(format!(
+                "poison_workers = {} must be in 1..=100",
+                self.poison.workers
+            ));
+        }
+        if !(1..=1000).contains(&self.poison.failures) {
+            return Err(format!(
+                "poison_failures = {} must be in 1..=1000",
+                self.poison.failures
+            ));
+        }
+        Ok(())
+    }
+
+    /// A reaper tick later than this means the coordinator itself was stalled.
+    pub fn stall_threshold(&self) -> Duration {
+        self.heartbeat_interval.max(Duration::from_millis(1000))
     }
 }
 
@@ -49,102 +96,129 @@ pub enum DispatchError {
     /// The worker id is not registered (re-register).
     #[error("unknown worker `{0}` (register again)")]
     UnknownWorker(String),
-    /// The job id was never handed out by this coordinator.
+    /// The job id is not one of this study's jobs.
     #[error("unknown job {0}")]
     UnknownJob(JobId),
     /// The versions do not match.
-    #[error("{0}")]
-    Version(String),
+    #[error(
+        "version mismatch: the worker speaks protocol {worker_protocol} and science {worker_science}, the coordinator protocol {protocol} and science {science}"
+    )]
+    Version {
+        /// The worker's protocol version.
+        worker_protocol: u32,
+        /// The worker's science version.
+        worker_science: u32,
+        /// The coordinator's protocol version.
+        protocol: u32,
+        /// The coordinator's science version.
+        science: u32,
+    },
 }
 
-struct JobEntry {
-    index: usize,
-    job: Arc<Job>,
-    bytes: Arc<(Vec<u8>, Vec<u8>)>,
-    attempt: u32,
-    lease: Option<String>,
-    failures: Vec<String>,
-    done: bool,
-}
-
-struct WorkerEntry {
-    name: String,
-    slots: u32,
-    last_seen: Instant,
-    leases: BTreeSet<JobId>,
-    draining: bool,
-    completed: u64,
-}
-
-#[derive(Default)]
-struct Inner {
-    epoch: u64,
-    next_job: u64,
-    next_worker: u64,
-    pending: VecDeque<JobId>,
-    jobs: HashMap<JobId, JobEntry>,
-    workers: HashMap<String, WorkerEntry>,
-    results: Option<Sender<Outcome>>,
-}
-
-/// A worker as the progress display shows it.
+/// The answer to a report.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct WorkerSummary {
-    /// Its name.
-    pub name: String,
-    /// Its evaluation slots.
-    pub slots: u32,
-    /// Jobs it completed.
-    pub completed: u64,
-    /// Jobs it holds now.
-    pub running: usize,
+pub struct ReportAck {
+    /// Whether it changed anything.
+    pub accepted: bool,
+    /// Why not, when not.
+    pub note: String,
 }
 
-/// A job handed to a worker: its id, attempt, wire bytes and decoded form.
-#[derive(Debug, Clone)]
-pub struct Lease {
-    /// The job id.
-    pub id: JobId,
-    /// Which attempt this is (1 first).
-    pub attempt: u32,
-    /// The job as it travels: its JSON without the brain, and the brain's bytes.
-    pub bytes: Arc<(Vec<u8>, Vec<u8>)>,
-    /// The job itself (for the in-process threads).
-    pub job: Arc<Job>,
+impl ReportAck {
+    fn yes() -> ReportAck {
+        ReportAck {
+            accepted: true,
+            note: String::new(),
+        }
+    }
+
+    fn no(note: impl Into<String>) -> ReportAck {
+        ReportAck {
+            accepted: false,
+            note: note.into(),
+        }
+    }
+}
+
+/// What the dispatch holds, for the progress display.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct DispatchStatus {
+    /// The remote workers.
+    pub workers: Vec<WorkerSummary>,
+    /// Where the current batch's jobs are.
+    pub jobs: QueueCounts,
+    /// Leases expired and leases requeued (for any reason) so far.
+    pub lost_leases: (u64, u64),
+    /// Duplicate results that differed from the first (nondeterminism).
+    pub mismatches: u64,
+    /// Stalls of the coordinator survived.
+    pub stalls: u64,
+}
+
+struct Inner {
+    queue: JobQueue,
+    registry: WorkerRegistry,
+    results: Option<Sender<Outcome>>,
+    stopping: bool,
+    closed: bool,
+    mismatches: u64,
+    stalls: u64,
 }
 
 /// The shared dispatch state.
 pub struct Dispatch {
     inner: Mutex<Inner>,
     notify: Notify,
+    local_wakeup: Condvar,
     config: DispatchConfig,
 }
 
-/// The name of the in-process evaluation threads' lease holder.
-pub const LOCAL_WORKER: &str = "local";
+/// The id of a job: a digest of its run, individual and wire bytes (see [`queue::JobId`]).
+pub fn job_id(run: i64, individual: u64, wire: &(Vec<u8>, Vec<u8>)) -> JobId {
+    convert::digest(&[
+        &run.to_le_bytes(),
+        &individual.to_le_bytes(),
+        &wire.0,
+        &wire.1,
+    ])
+}
+
+/// The digest a result is compared by: its wire form's.
+pub fn result_digest(evaluated: &Evaluated) -> u64 {
+    convert::digest(&[&convert::encode_result(&evaluated.result)])
+}
+
+/// One job of a batch, with the run and individual it belongs to (they make its id).
+#[derive(Debug, Clone)]
+pub struct BatchJob {
+    /// The run's id in the database.
+    pub run: i64,
+    /// The individual's id within the run.
+    pub individual: u64,
+    /// The job.
+    pub job: Job,
+}
 
 impl Dispatch {
-    /// Empty dispatch. `epoch` separates the job ids of successive coordinator processes
-    /// (a restarted coordinator never accepts a result for a job of its predecessor).
-    pub fn new(config: DispatchConfig, epoch: u64) -> Arc<Dispatch> {
-        let mut inner = Inner {
-            epoch,
-            ..Inner::default()
-        };
-        inner.workers.insert(
-            LOCAL_WORKER.to_string(),
-            WorkerEntry {
-                name: LOCAL_WORKER.to_string(),
-                slots: 0,
-                last_seen: Instant::now(),
-                leases: BTreeSet::new(),
-                draining: false,
-                completed: 0,
-            },
-        );
+    /// Empty dispatch with `local_slots` of the coordinator's own threads. `epoch` separates
+    /// the worker ids of successive coordinator processes.
+    pub fn new(config: DispatchConfig, epoch: u64, local_slots: u32) -> Arc<Dispatch> {
+        let mut registry = WorkerRegistry::new(epoch);
+        if local_slots > 0 {
+            registry.register_local(local_slots, Instant::now());
+        }
         Arc::new(Dispatch {
-            inner: Mutex::new(inner),
+            inner: Mutex::new(Inner {
+                queue: JobQueue::new(),
+                registry,
+                results: None,
+                stopping: false,
+                closed: false,
+                mismatches: 0,
+                stalls: 0,
+            }),
             notify: Notify::new(),
+            local_wakeup: Condvar::new(),
             config,
         })
     }
@@ -153,309 +227,360 @@ impl Dispatch {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    fn wake(&self) {
+        self.notify.notify_waiters();
+        self.local_wakeup.notify_all();
+    }
+
     /// The settings.
     pub fn config(&self) -> &DispatchConfig {
         &self.config
     }
 
-    /// Waits for new jobs (or a timeout).
+    /// Woken when jobs are queued (long polls wait on it).
     pub fn notify(&self) -> &Notify {
         &self.notify
     }
 
     /// Queues a batch; outcomes arrive on the returned receiver, one per job.
-    pub fn submit(&self, jobs: &[Job]) -> Receiver<Outcome> {
+    pub fn submit(&self, jobs: &[BatchJob]) -> Receiver<Outcome> {
         let (tx, rx) = channel();
-        let mut g = self.lock();
-        g.jobs.retain(|_, j| !j.done && j.lease.is_some());
-        g.pending.clear();
-        for (index, job) in jobs.iter().enumerate() {
-            let id = (g.epoch << 40) | g.next_job;
-            g.next_job += 1;
-            g.jobs.insert(
-                id,
-                JobEntry {
+        let queued = jobs
+            .iter()
+            .enumerate()
+            .map(|(index, b)| {
+                let wire = Arc::new(convert::encode_job(&b.job));
+                QueuedJob {
+                    id: job_id(b.run, b.individual, &wire),
                     index,
-                    bytes: Arc::new(coevo_proto::convert::encode_job(job)),
-                    job: Arc::new(job.clone()),
-                    attempt: 1,
-                    lease: None,
-                    failures: Vec::new(),
-                    done: false,
-                },
-            );
-            g.pending.push_back(id);
-        }
+                    job: Arc::new(b.job.clone()),
+                    wire,
+                }
+            })
+            .collect();
+        let mut g = self.lock();
+        g.queue.submit(queued);
         g.results = Some(tx);
         drop(g);
-        self.notify.notify_waiters();
+        self.wake();
         rx
     }
 
     /// Drops every queued job (the driver stopped).
     pub fn cancel(&self) {
         let mut g = self.lock();
-        g.pending.clear();
-        g.jobs.clear();
+        g.queue.cancel();
         g.results = None;
     }
 
-    /// Registers a worker; checks the protocol and science versions.
+    /// No new leases from now on (the coordinator drains); results are still taken.
+    pub fn stop_leasing(&self) {
+        self.lock().stopping = true;
+        self.wake();
+    }
+
+    /// Whether leasing stopped.
+    pub fn stopping(&self) -> bool {
+        self.lock().stopping
+    }
+
+    /// Ends the coordinator's own threads.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.wake();
+    }
+
+    /// Registers a worker (or continues its registration `previous`); checks the versions.
+    /// Returns its id and whether the registration was continued.
     pub fn register(
         &self,
         name: &str,
         slots: u32,
-        protocol: u32,
-        science: u32,
-    ) -> Result<String, DispatchError> {
+        versions: (u32, u32),
+        previous: Option<&str>,
+    ) -> Result<(WorkerId, bool), DispatchError> {
+        let (protocol, science) = versions;
         if protocol != coevo_proto::PROTOCOL_VERSION || science != coevo_common::SCIENCE_VERSION {
-            return Err(DispatchError::Version(format!(
-                "version mismatch: the worker speaks protocol {protocol} and science {science}, the coordinator protocol {} and science {}",
-                coevo_proto::PROTOCOL_VERSION,
-                coevo_common::SCIENCE_VERSION
-            )));
-        }
-        let mut g = self.lock();
-        g.next_worker += 1;
-        let id = format!("w{}-{}", g.epoch, g.next_worker);
-        g.workers.insert(
-            id.clone(),
-            WorkerEntry {
-                name: name.to_string(),
-                slots,
-                last_seen: Instant::now(),
-                leases: BTreeSet::new(),
-                draining: false,
-                completed: 0,
-            },
-        );
-        Ok(id)
-    }
-
-    /// Leases up to `n` jobs to `worker`.
-    pub fn lease(&self, worker: &str, n: usize) -> Result<Vec<Lease>, DispatchError> {
-        let mut g = self.lock();
-        let w = g
-            .workers
-            .get_mut(worker)
-            .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
-        w.last_seen = Instant::now();
-        if w.draining {
-            return Ok(Vec::new());
-        }
-        let mut out = Vec::new();
-        while out.len() < n {
-            let Some(id) = g.pending.pop_front() else {
-                break;
-            };
-            let Some(j) = g.jobs.get_mut(&id) else {
-                continue;
-            };
-            j.lease = Some(worker.to_string());
-            out.push(Lease {
-                id,
-                attempt: j.attempt,
-                bytes: j.bytes.clone(),
-                job: j.job.clone(),
+            return Err(DispatchError::Version {
+                worker_protocol: protocol,
+                worker_science: science,
+                protocol: coevo_proto::PROTOCOL_VERSION,
+                science: coevo_common::SCIENCE_VERSION,
             });
         }
-        if let Some(w) = g.workers.get_mut(worker) {
-            w.leases.extend(out.iter().map(|l| l.id));
-        }
-        Ok(out)
+        let r = self
+            .lock()
+            .registry
+            .register(name, slots, previous, Instant::now());
+        self.wake();
+        Ok(r)
     }
 
-    /// Whether `worker` holds the lease of attempt `attempt` of `job`: an error for an
-    /// unknown worker or job, Ok(Some(note)) when the report would be ignored (duplicate or
-    /// stale), Ok(None) when it is the current one.
-    pub fn check_lease(
+    /// Leases up to `n` jobs to `worker` (none while the worker or the coordinator drains).
+    pub fn lease(&self, worker: &str, n: usize) -> Result<Vec<Lease>, DispatchError> {
+        let now = Instant::now();
+        let mut g = self.lock();
+        let stopping = g.stopping;
+        let w = g
+            .registry
+            .touch(worker, now)
+            .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
+        if w.draining || stopping {
+            return Ok(Vec::new());
+        }
+        // The coordinator's own threads hold their leases until they report.
+        let expires = if worker == LOCAL_WORKER {
+            now + Duration::from_secs(100 * 365 * 86_400)
+        } else {
+            now + self.config.lease_timeout
+        };
+        Ok(g.queue.lease(worker, n, now, expires))
+    }
+
+    /// For the coordinator's own threads: waits up to `wait` for a job; None once closed.
+    pub fn lease_local(&self, wait: Duration) -> Option<Vec<Lease>> {
+        let mut g = self.lock();
+        loop {
+            if g.closed {
+                return None;
+            }
+            if !g.stopping {
+                let now = Instant::now();
+                let leased = g.queue.lease(
+                    LOCAL_WORKER,
+                    1,
+                    now,
+                    now + Duration::from_secs(3_153_600_000),
+                );
+                if !leased.is_empty() {
+                    return Some(leased);
+                }
+            }
+            let (guard, timeout) = self
+                .local_wakeup
+                .wait_timeout(g, wait)
+                .unwrap_or_else(|p| p.into_inner());
+            g = guard;
+            if timeout.timed_out() {
+                return Some(Vec::new());
+            }
+        }
+    }
+
+    /// A heartbeat: `running` are the jobs the worker holds; their leases are renewed, and
+    /// its other leases older than one heartbeat interval go back to the queue.
+    pub fn heartbeat(
+        &self,
+        worker: &str,
+        draining: bool,
+        running: &[JobId],
+    ) -> Result<(), DispatchError> {
+        let now = Instant::now();
+        let mut g = self.lock();
+        let w = g
+            .registry
+            .touch(worker, now)
+            .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
+        w.draining = draining;
+        let missing = g.queue.renew(
+            worker,
+            running,
+            now,
+            now + self.config.lease_timeout,
+            // A lease handed out in the last two intervals may not have reached the worker's
+            // list yet.
+            2 * self.config.heartbeat_interval,
+        );
+        if !missing.is_empty() {
+            let who = g.registry.describe(worker);
+            drop(g);
+            tracing::warn!(worker = %who, jobs = ?missing, "jobs leased to this worker are missing from its heartbeat (a lost fetch answer?): queued again");
+            self.wake();
+        }
+        Ok(())
+    }
+
+    /// Whether `worker` holds lease `attempt` of `job`.
+    pub fn holds(&self, worker: &str, job: JobId, attempt: u32) -> bool {
+        matches!(
+            self.lock().queue.state(job),
+            Some(queue::JobState::Running { worker: w, attempt: a, .. }) if w == worker && *a == attempt
+        )
+    }
+
+    /// Whether `job` is one of this coordinator's jobs.
+    pub fn knows(&self, job: JobId) -> bool {
+        self.lock().queue.knows(job)
+    }
+
+    /// A valid result for `job` from `worker` (registered or not: a worker whose coordinator
+    /// restarted still delivers what it computed). The first result is accepted; a later one
+    /// is compared with it.
+    pub fn report_result(
         &self,
         worker: &str,
         job: JobId,
-        attempt: u32,
-    ) -> Result<Option<String>, DispatchError> {
-        let g = self.lock();
-        if !g.workers.contains_key(worker) {
-            return Err(DispatchError::UnknownWorker(worker.to_string()));
-        }
-        let j = g.jobs.get(&job).ok_or(DispatchError::UnknownJob(job))?;
-        Ok(if j.done {
-            Some("duplicate: the job is already done".into())
-        } else if j.lease.as_deref() != Some(worker) || j.attempt != attempt {
-            Some("stale: the lease has moved on".into())
-        } else {
-            None
+        evaluated: Evaluated,
+    ) -> Result<ReportAck, DispatchError> {
+        let digest = result_digest(&evaluated);
+        let mut g = self.lock();
+        g.registry.touch(worker, Instant::now());
+        let outcome = g
+            .queue
+            .complete(worker, job, digest, evaluated)
+            .ok_or(DispatchError::UnknownJob(job))?;
+        Ok(match outcome {
+            ResultOutcome::Accepted { index, evaluated } => {
+                if let Some(w) = g.registry.touch(worker, Instant::now()) {
+                    w.completed += 1;
+                }
+                if let Some(tx) = &g.results {
+                    let _ = tx.send((index, Ok(*evaluated)));
+                }
+                ReportAck::yes()
+            }
+            ResultOutcome::Duplicate {
+                first_worker,
+                identical,
+            } => {
+                if identical {
+                    ReportAck::no("duplicate: the job is done already (identical result)")
+                } else if first_worker.is_empty() {
+                    ReportAck::no("the job was given up as poison before this result arrived")
+                } else {
+                    g.mismatches += 1;
+                    let (a, b) = (
+                        g.registry.describe(&first_worker),
+                        g.registry.describe(worker),
+                    );
+                    tracing::error!(job, first = %a, second = %b, "nondeterminism: two workers computed different results for the same job (the first was kept); check their builds and CPUs");
+                    ReportAck::no(format!(
+                        "duplicate: the job is done already, and this result DIFFERS from the one {a} delivered (nondeterminism)"
+                    ))
+                }
+            }
         })
     }
 
-    /// A worker's report. Ok(false) for a duplicate or stale report (ignored).
-    pub fn report(
+    /// A failure of lease `attempt` of `job`, reported by `worker` (or found in its result).
+    /// Counts only from the lease holder.
+    pub fn report_failure(
         &self,
         worker: &str,
         job: JobId,
         attempt: u32,
-        outcome: Result<Evaluated, (String, bool)>,
-    ) -> Result<(bool, String), DispatchError> {
+        failure: JobFailure,
+    ) -> Result<ReportAck, DispatchError> {
         let mut g = self.lock();
-        if !g.workers.contains_key(worker) {
-            return Err(DispatchError::UnknownWorker(worker.to_string()));
-        }
-        let max = self.config.max_attempts;
-        let Some(j) = g.jobs.get_mut(&job) else {
-            return Err(DispatchError::UnknownJob(job));
-        };
-        if j.done {
-            return Ok((false, "duplicate: the job is already done".into()));
-        }
-        if j.lease.as_deref() != Some(worker) || j.attempt != attempt {
-            return Ok((false, "stale: the lease has moved on".into()));
-        }
-        j.lease = None;
-        let index = j.index;
-        let mut finished = None;
-        let mut requeue = false;
-        match outcome {
-            Ok(mut evaluated) => {
-                j.done = true;
-                evaluated.result.restore_learned_brain(&j.job.brain);
-                finished = Some(Ok(evaluated));
+        g.registry.touch(worker, Instant::now());
+        let who = g.registry.describe(worker);
+        tracing::warn!(worker = %who, job, attempt, error = %failure, "a job failed");
+        let active: Vec<String> = g
+            .registry
+            .summaries()
+            .into_iter()
+            .map(|w| w.id)
+            .chain(
+                g.registry
+                    .contains(LOCAL_WORKER)
+                    .then(|| LOCAL_WORKER.to_string()),
+            )
+            .filter(|id| {
+                g.registry
+                    .get(id)
+                    .is_some_and(|w| !w.draining && w.slots > 0)
+            })
+            .collect();
+        let active: Vec<&str> = active.iter().map(String::as_str).collect();
+        let outcome = g
+            .queue
+            .fail(worker, job, attempt, failure, self.config.poison, &active)
+            .ok_or(DispatchError::UnknownJob(job))?;
+        Ok(match outcome {
+            FailureOutcome::Requeued => {
+                drop(g);
+                self.wake();
+                ReportAck::yes()
             }
-            Err((message, retryable)) => {
-                j.failures.push(message.clone());
-                if retryable && j.attempt < max {
-                    j.attempt += 1;
-                    requeue = true;
-                } else {
-                    j.done = true;
-                    finished = Some(Err(format!(
-                        "failed after {} attempt(s): {}",
-                        j.attempt,
-                        j.failures.join("; ")
-                    )));
+            FailureOutcome::Poisoned { index, failure } => {
+                tracing::error!(job, error = %failure, "poison job: given up, stored as failed");
+                if let Some(tx) = &g.results {
+                    let _ = tx.send((index, Err(failure)));
                 }
+                ReportAck::yes()
             }
-        }
-        if let Some(w) = g.workers.get_mut(worker) {
-            w.leases.remove(&job);
-            w.completed += u64::from(finished.is_some());
-        }
-        if requeue {
-            g.pending.push_back(job);
-        }
-        if let (Some(outcome), Some(tx)) = (finished, &g.results) {
-            let _ = tx.send((index, outcome));
-        }
-        drop(g);
-        if requeue {
-            self.notify.notify_waiters();
-        }
-        Ok((true, String::new()))
-    }
-
-    /// A heartbeat.
-    pub fn heartbeat(&self, worker: &str, draining: bool) -> Result<(), DispatchError> {
-        let mut g = self.lock();
-        let w = g
-            .workers
-            .get_mut(worker)
-            .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
-        w.last_seen = Instant::now();
-        w.draining = draining;
-        Ok(())
+            FailureOutcome::Stale => {
+                ReportAck::no("stale: this worker does not hold the job's current lease")
+            }
+        })
     }
 
     /// A worker leaves: its leases go back to the queue.
     pub fn deregister(&self, worker: &str) -> Result<(), DispatchError> {
         let mut g = self.lock();
-        let w = g
-            .workers
+        g.registry
             .remove(worker)
             .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
-        Self::requeue(
-            &mut g,
-            w.leases,
-            self.config.max_attempts,
-            "its worker left",
-        );
+        g.queue.release(worker);
         drop(g);
-        self.notify.notify_waiters();
+        self.wake();
         Ok(())
     }
 
-    fn requeue(g: &mut Inner, leases: BTreeSet<JobId>, max: u32, why: &str) {
-        for id in leases {
-            let Some(j) = g.jobs.get_mut(&id) else {
-                continue;
-            };
-            if j.done {
-                continue;
-            }
-            j.lease = None;
-            j.failures.push(format!("attempt {}: {why}", j.attempt));
-            if j.attempt < max {
-                j.attempt += 1;
-                g.pending.push_front(id);
-            } else {
-                j.done = true;
-                let msg = format!(
-                    "failed after {} attempt(s): {}",
-                    j.attempt,
-                    j.failures.join("; ")
-                );
-                let index = j.index;
-                if let Some(tx) = &g.results {
-                    let _ = tx.send((index, Err(msg)));
-                }
-            }
-        }
-    }
-
-    /// Expires the leases of workers silent for longer than the lease timeout; returns how
-    /// many workers were dropped.
-    pub fn reap(&self, now: Instant) -> usize {
-        let mut g = self.lock();
+    /// The reaper's tick at `now`, `lag` after it was due. A lag over the stall threshold
+    /// means the coordinator itself was paused: every worker and lease gets a fresh lease
+    /// timeout instead of being reaped. Otherwise expired leases and silent workers' leases go
+    /// back to the queue. Returns how many workers were dropped.
+    pub fn reap(&self, now: Instant, lag: Duration) -> usize {
         let timeout = self.config.lease_timeout;
-        let dead: Vec<String> = g
-            .workers
-            .iter()
-            .filter(|(id, w)| {
-                id.as_str() != LOCAL_WORKER && now.duration_since(w.last_seen) > timeout
-            })
-            .map(|(id, _)| id.clone())
-            .collect();
-        for id in &dead {
-            if let Some(w) = g.workers.remove(id) {
-                tracing::warn!(worker = %w.name, leases = w.leases.len(), "worker lost: its jobs go back to the queue");
-                Self::requeue(
-                    &mut g,
-                    w.leases,
-                    self.config.max_attempts,
-                    "its worker stopped heartbeating",
-                );
-            }
+        let mut g = self.lock();
+        if lag > self.config.stall_threshold() {
+            g.stalls += 1;
+            g.registry.grace(now);
+            g.queue.extend_all(now + timeout);
+            drop(g);
+            tracing::warn!(
+                stalled_ms = lag.as_millis() as u64,
+                grace_ms = timeout.as_millis() as u64,
+                "the coordinator was stalled (paused, swapped or overloaded): every worker gets a grace period before anyone is reaped"
+            );
+            return 0;
         }
+        let dead = g.registry.silent(now, timeout);
+        for id in &dead {
+            let who = g.registry.describe(id);
+            g.registry.remove(id);
+            let back = g.queue.release(id);
+            tracing::warn!(worker = %who, jobs = back.len(), "worker lost (silent past the lease timeout): its jobs go back to the queue");
+        }
+        let expired = g.queue.expire(now);
         drop(g);
-        if !dead.is_empty() {
-            self.notify.notify_waiters();
+        if !expired.is_empty() {
+            tracing::warn!(jobs = ?expired, "leases expired without renewal: queued again");
+        }
+        if !dead.is_empty() || !expired.is_empty() {
+            self.wake();
         }
         dead.len()
     }
 
-    /// The connected workers (not the local threads).
+    /// The connected workers (not the coordinator's own threads).
     pub fn workers(&self) -> Vec<WorkerSummary> {
+        self.lock().registry.summaries()
+    }
+
+    /// Workers, jobs and counters.
+    pub fn status(&self) -> DispatchStatus {
         let g = self.lock();
-        let mut v: Vec<WorkerSummary> = g
-            .workers
-            .iter()
-            .filter(|(id, _)| id.as_str() != LOCAL_WORKER)
-            .map(|(_, w)| WorkerSummary {
-                name: w.name.clone(),
-                slots: w.slots,
-                completed: w.completed,
-                running: w.leases.len(),
-            })
-            .collect();
-        v.sort_by(|a, b| a.name.cmp(&b.name));
-        v
+        DispatchStatus {
+            workers: g.registry.summaries(),
+            jobs: g.queue.counts(),
+            lost_leases: g.queue.lost_leases(),
+            mismatches: g.mismatches,
+            stalls: g.stalls,
+        }
     }
 }
+
+#[cfg(test)]
+mod tests;

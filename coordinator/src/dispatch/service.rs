@@ -1,8 +1,10 @@
-//! The gRPC service (`coevo.v1.Coordinator`): thin handlers over [`Dispatch`], a token
-//! interceptor, message size limits, and the reaper that expires silent workers' leases.
+//! The gRPC service (`coevo.v1.Coordinator`): thin handlers over [`Dispatch`] (every
+//! field validated before it reaches it), the token interceptor ([`super::auth`]), message
+//! size limits, and the reaper that expires leases and measures its own lag.
 
+use super::auth::TokenCheck;
 use super::{Dispatch, DispatchError};
-use crate::evaluator::Evaluated;
+use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
 use coevo_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
 use coevo_proto::v1::{
     DeregisterRequest, DeregisterResponse, FetchJobsRequest, FetchJobsResponse, HeartbeatRequest,
@@ -20,7 +22,7 @@ impl From<DispatchError> for Status {
             DispatchError::UnknownWorker(_) | DispatchError::UnknownJob(_) => {
                 Status::not_found(e.to_string())
             }
-            DispatchError::Version(_) => Status::failed_precondition(e.to_string()),
+            DispatchError::Version { .. } => Status::failed_precondition(e.to_string()),
         }
     }
 }
@@ -32,6 +34,28 @@ pub struct CoordinatorService {
 
 /// The longest a fetch waits for a job.
 const MAX_WAIT: Duration = Duration::from_secs(30);
+/// The most slots a worker may have, and the most job ids a heartbeat may list.
+const MAX_SLOTS: u32 = 4096;
+/// The longest worker name or id accepted.
+const MAX_NAME: usize = 256;
+
+fn check_name(what: &str, s: &str) -> Result<(), Status> {
+    if s.len() > MAX_NAME || s.chars().any(char::is_control) {
+        return Err(Status::invalid_argument(format!(
+            "{what} must be at most {MAX_NAME} bytes without control characters"
+        )));
+    }
+    Ok(())
+}
+
+fn check_worker_id(id: &str) -> Result<(), Status> {
+    if id.is_empty() {
+        return Err(Status::invalid_argument(
+            "worker_id is empty (register first)",
+        ));
+    }
+    check_name("worker_id", id)
+}
 
 #[tonic::async_trait]
 impl Coordinator for CoordinatorService {
@@ -40,19 +64,26 @@ impl Coordinator for CoordinatorService {
         req: Request<RegisterRequest>,
     ) -> Result<Response<RegisterResponse>, Status> {
         let r = req.into_inner();
-        if r.slots == 0 || r.slots > 4096 {
+        if r.slots == 0 || r.slots > MAX_SLOTS {
             return Err(Status::invalid_argument(format!(
-                "slots = {} must be in 1..=4096",
+                "slots = {} must be in 1..={MAX_SLOTS}",
                 r.slots
             )));
         }
-        let id = self.dispatch.register(
+        check_name("worker_name", &r.worker_name)?;
+        check_name("previous_worker_id", &r.previous_worker_id)?;
+        let previous = (!r.previous_worker_id.is_empty()).then_some(r.previous_worker_id.as_str());
+        let (id, resumed) = self.dispatch.register(
             &r.worker_name,
             r.slots,
-            r.protocol_version,
-            r.science_version,
+            (r.protocol_version, r.science_version),
+            previous,
         )?;
-        tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");
+        if resumed {
+            tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker reconnected (registration continued)");
+        } else {
+            tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");
+        }
         let c = self.dispatch.config();
         Ok(Response::new(RegisterResponse {
             worker_id: id,
@@ -66,9 +97,10 @@ impl Coordinator for CoordinatorService {
         req: Request<FetchJobsRequest>,
     ) -> Result<Response<FetchJobsResponse>, Status> {
         let r = req.into_inner();
-        if r.free_slots == 0 || r.free_slots > 4096 {
+        check_worker_id(&r.worker_id)?;
+        if r.free_slots == 0 || r.free_slots > MAX_SLOTS {
             return Err(Status::invalid_argument(format!(
-                "free_slots = {} must be in 1..=4096",
+                "free_slots = {} must be in 1..={MAX_SLOTS}",
                 r.free_slots
             )));
         }
@@ -86,9 +118,9 @@ impl Coordinator for CoordinatorService {
                         .map(|l| LeasedJob {
                             job_id: l.id,
                             attempt: l.attempt,
-                            job: l.bytes.0.clone(),
+                            job: l.wire.0.clone(),
                             job_format: JOB_FORMAT,
-                            brain: l.bytes.1.clone(),
+                            brain: l.wire.1.clone(),
                         })
                         .collect(),
                 }));
@@ -102,27 +134,45 @@ impl Coordinator for CoordinatorService {
         req: Request<ReportResultRequest>,
     ) -> Result<Response<ReportResultResponse>, Status> {
         let r = req.into_inner();
-        // Who holds what is checked before the payload is decoded: a report for a job this
-        // worker does not hold is refused (unknown) or ignored (stale, duplicate) as such.
-        if let Some(note) = self
-            .dispatch
-            .check_lease(&r.worker_id, r.job_id, r.attempt)?
-        {
-            return Ok(Response::new(ReportResultResponse {
-                accepted: false,
-                note,
-            }));
+        check_worker_id(&r.worker_id)?;
+        if !self.dispatch.knows(r.job_id) {
+            return Err(DispatchError::UnknownJob(r.job_id).into());
         }
-        let outcome = match r.outcome {
+        let ack = match r.outcome {
             Some(report_result_request::Outcome::Result(bytes)) => {
-                let invalid = |e: convert::WireError| Status::invalid_argument(e.to_string());
-                Ok(Evaluated {
-                    result: convert::decode_result(r.result_format, &bytes).map_err(invalid)?,
-                    cpu_seconds: convert::decode_cpu_seconds(r.cpu_seconds).map_err(invalid)?,
-                })
+                let decoded = convert::decode_result(r.result_format, &bytes).and_then(|result| {
+                    Ok(Evaluated {
+                        result,
+                        cpu_seconds: convert::decode_cpu_seconds(r.cpu_seconds)?,
+                    })
+                });
+                match decoded {
+                    Ok(evaluated) => {
+                        self.dispatch
+                            .report_result(&r.worker_id, r.job_id, evaluated)?
+                    }
+                    Err(e) => {
+                        // A result that fails validation fails that attempt when it comes
+                        // from the lease holder (kept with the job); either way it is refused.
+                        if self.dispatch.holds(&r.worker_id, r.job_id, r.attempt) {
+                            self.dispatch.report_failure(
+                                &r.worker_id,
+                                r.job_id,
+                                r.attempt,
+                                JobFailure::new(FailureKind::InvalidResult, e.to_string()),
+                            )?;
+                        } else {
+                            tracing::warn!(worker = %r.worker_id, job = r.job_id, error = %e, "an invalid result for a job this worker does not hold: refused");
+                        }
+                        return Err(Status::invalid_argument(e.to_string()));
+                    }
+                }
             }
             Some(report_result_request::Outcome::Failure(f)) => {
-                Err((format!("{}: {}", f.kind, f.message), f.retryable))
+                let failure = JobFailure::from_wire(&f)
+                    .map_err(|e| Status::invalid_argument(e.to_string()))?;
+                self.dispatch
+                    .report_failure(&r.worker_id, r.job_id, r.attempt, failure)?
             }
             None => {
                 return Err(Status::invalid_argument(
@@ -130,10 +180,10 @@ impl Coordinator for CoordinatorService {
                 ));
             }
         };
-        let (accepted, note) = self
-            .dispatch
-            .report(&r.worker_id, r.job_id, r.attempt, outcome)?;
-        Ok(Response::new(ReportResultResponse { accepted, note }))
+        Ok(Response::new(ReportResultResponse {
+            accepted: ack.accepted,
+            note: ack.note,
+        }))
     }
 
     async fn heartbeat(
@@ -141,8 +191,25 @@ impl Coordinator for CoordinatorService {
         req: Request<HeartbeatRequest>,
     ) -> Result<Response<HeartbeatResponse>, Status> {
         let r = req.into_inner();
-        let draining = r.state == WorkerState::Draining as i32;
-        self.dispatch.heartbeat(&r.worker_id, draining)?;
+        check_worker_id(&r.worker_id)?;
+        let draining = match WorkerState::try_from(r.state) {
+            Ok(WorkerState::Active) => false,
+            Ok(WorkerState::Draining) => true,
+            _ => {
+                return Err(Status::invalid_argument(format!(
+                    "state = {} is not a worker state (1 active, 2 draining)",
+                    r.state
+                )));
+            }
+        };
+        if r.running_jobs.len() > MAX_SLOTS as usize {
+            return Err(Status::invalid_argument(format!(
+                "running_jobs lists {} jobs, more than {MAX_SLOTS}",
+                r.running_jobs.len()
+            )));
+        }
+        self.dispatch
+            .heartbeat(&r.worker_id, draining, &r.running_jobs)?;
         Ok(Response::new(HeartbeatResponse {}))
     }
 
@@ -151,42 +218,10 @@ impl Coordinator for CoordinatorService {
         req: Request<DeregisterRequest>,
     ) -> Result<Response<DeregisterResponse>, Status> {
         let r = req.into_inner();
+        check_worker_id(&r.worker_id)?;
         self.dispatch.deregister(&r.worker_id)?;
         tracing::info!(id = %r.worker_id, "worker deregistered");
         Ok(Response::new(DeregisterResponse {}))
-    }
-}
-
-/// Checks the shared token on every request: `authorization: Bearer <token>`.
-#[derive(Clone)]
-pub struct TokenCheck {
-    expected: Option<Arc<String>>,
-}
-
-impl TokenCheck {
-    /// A check for `token` (None: no token required).
-    pub fn new(token: Option<String>) -> TokenCheck {
-        TokenCheck {
-            expected: token.map(Arc::new),
-        }
-    }
-}
-
-impl tonic::service::Interceptor for TokenCheck {
-    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
-        let Some(expected) = &self.expected else {
-            return Ok(req);
-        };
-        let given = req
-            .metadata()
-            .get("authorization")
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        match given {
-            Some(t) if t == expected.as_str() => Ok(req),
-            Some(_) => Err(Status::unauthenticated("wrong token")),
-            None => Err(Status::unauthenticated("missing token")),
-        }
     }
 }
 
@@ -211,10 +246,20 @@ pub async fn serve(
     let reaper = {
         let dispatch = dispatch.clone();
         tokio::spawn(async move {
-            let mut tick = tokio::time::interval(Duration::from_millis(200));
+            // The reaper's own lag tells whether the coordinator was stalled (SIGSTOP, a
+            // paused VM, swapping): then nobody could have reached it, and nobody is reaped.
+            let every = Duration::from_millis(200);
+            let mut tick = tokio::time::interval(every);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            let mut last = Instant::now();
             loop {
                 tick.tick().await;
-                dispatch.reap(Instant::now());
+                let now = Instant::now();
+                dispatch.reap(
+                    now,
+                    now.saturating_duration_since(last).saturating_sub(every),
+                );
+                last = now;
             }
         })
     };

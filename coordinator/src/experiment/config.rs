@@ -8,8 +8,6 @@ use coevo_common::develop::{DevelopConfig, QueryMechanism};
 use coevo_common::evolve::{BodyMode, Survivors, System, VariationConfig};
 use coevo_common::learn::RevDeConfig;
 use serde::{Deserialize, Serialize};
-use std::fmt;
-use std::str::FromStr;
 
 /// One evolutionary run's configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,19 +62,9 @@ pub enum Preset {
     Smoke,
 }
 
+coevo_common::named_enum!(Preset, "preset", { Paper => "paper", Quick => "quick", Smoke => "smoke" });
+
 impl Preset {
-    /// All presets.
-    pub const ALL: [Preset; 3] = [Preset::Paper, Preset::Quick, Preset::Smoke];
-
-    /// The preset's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Preset::Paper => "paper",
-            Preset::Quick => "quick",
-            Preset::Smoke => "smoke",
-        }
-    }
-
     /// The preset's configuration.
     pub fn config(self) -> ExperimentConfig {
         let paper = ExperimentConfig {
@@ -118,22 +106,6 @@ impl Preset {
                 c
             }
         }
-    }
-}
-
-impl fmt::Display for Preset {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Preset {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Preset::ALL
-            .into_iter()
-            .find(|p| p.name() == s)
-            .ok_or_else(|| format!("unknown preset `{s}` (expected paper, quick or smoke)"))
     }
 }
 

@@ -7,7 +7,8 @@
 
 use super::config::ExperimentConfig;
 use super::ea::{self, Candidate, Individual};
-use crate::evaluator::Evaluator;
+use crate::dispatch::BatchJob;
+use crate::evaluator::{BatchEnd, Evaluator};
 use crate::progress::Progress;
 use crate::storage::{GenerationRecord, RunRecord, Store, StoreError};
 use coevo_common::evaluate::placeholder;
@@ -49,6 +50,11 @@ pub struct DriveSummary {
     pub evaluated: u64,
     /// Simulations those jobs ran.
     pub simulations: u64,
+    /// Jobs of this drive that failed (stored as failed, with fitness 0, and selected like
+    /// any other: the science refused them, or they were poison on the cluster).
+    pub failed: u64,
+    /// Whether the drive stopped early (a stop was asked for): resume it with `--resume`.
+    pub interrupted: bool,
     /// Wall seconds the driver spent outside evaluation: making candidates, storing results,
     /// selecting survivors, showing progress.
     pub overhead_seconds: f64,
@@ -137,19 +143,26 @@ pub fn drive<V: Evaluator>(
             for (k, c) in rr.candidates.iter().enumerate() {
                 if rr.done[k].is_none() {
                     pending.push((r, k));
-                    jobs.push(c.job.clone());
+                    jobs.push(BatchJob {
+                        run: states[rr.state].record.run_id,
+                        individual: c.id,
+                        job: c.job.clone(),
+                    });
                 }
             }
         }
         overhead += setup.elapsed();
-        evaluator.evaluate(&jobs, &mut |j, outcome| {
+        let end = evaluator.evaluate(&jobs, &mut |j, outcome| {
             let stored_at = Instant::now();
             let (r, k) = pending[j];
             let rr = &mut round[r];
             let c = &rr.candidates[k];
             let (result, error, cpu_seconds) = match outcome {
                 Ok(e) => (e.result, None, Some(e.cpu_seconds)),
-                Err(e) => (placeholder(&c.job), Some(e), None),
+                Err(e) => {
+                    summary.failed += 1;
+                    (placeholder(&c.job), Some(e), None)
+                }
             };
             let ind = Individual {
                 id: c.id,
@@ -165,6 +178,7 @@ pub fn drive<V: Evaluator>(
             summary.evaluated += 1;
             summary.simulations += ind.result.simulations;
             progress.job_done(
+                ind.error.is_some(),
                 ind.result.post_fitness,
                 ind.result.simulations,
                 ind.result.simulations as f64 * c.job.config.task.sim_seconds,
@@ -173,6 +187,12 @@ pub fn drive<V: Evaluator>(
             overhead += stored_at.elapsed();
             Ok(())
         })?;
+        if let BatchEnd::Stopped { abandoned } = end {
+            // The round is incomplete: what was stored stays, selection waits for --resume.
+            tracing::warn!(abandoned, "stopped before the generation completed");
+            summary.interrupted = true;
+            break;
+        }
         let selection = Instant::now();
         for rr in round {
             let s = &mut states[rr.state];

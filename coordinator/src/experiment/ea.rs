@@ -46,7 +46,7 @@ pub struct Individual {
     /// What its evaluation produced.
     pub result: JobResult,
     /// Why its evaluation failed, if it did (then `result` is a zero-fitness placeholder).
-    pub error: Option<String>,
+    pub error: Option<coevo_proto::outcome::JobFailure>,
     /// CPU seconds its evaluation took (None where not recorded: a failed job, or a database
     /// written before coevo recorded it). Bookkeeping, never part of the science.
     pub cpu_seconds: Option<f64>,

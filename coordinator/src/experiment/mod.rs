@@ -12,22 +12,6 @@ use coevo_common::evolve::{BodyMode, System};
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use config::ExperimentConfig;
 
-/// The name of an evolution system.
-pub fn system_name(s: System) -> &'static str {
-    match s {
-        System::Lamarckian => "lamarckian",
-        System::Darwinian => "darwinian",
-    }
-}
-
-/// The name of a body mode.
-pub fn body_name(b: BodyMode) -> &'static str {
-    match b {
-        BodyMode::Evolving => "evolving",
-        BodyMode::Frozen => "frozen",
-    }
-}
-
 /// The runs of the paper's design: query {bfs, random} x system {lamarckian, darwinian} x
 /// `runs` repetitions, each with its frozen-body control. Repetition r of every condition (and
 /// its control) shares one seed, derived from the study seed: the conditions start from the

@@ -435,7 +435,7 @@ pub fn compute(runs: &[RunSeries]) -> Table {
             for k in 0..7 {
                 total[k] += v[k];
             }
-            t.push(compute_row(c.label(), body_name(body), rs.len(), &v));
+            t.push(compute_row(c.label(), body.name(), rs.len(), &v));
         }
     }
     t.push(compute_row("all".into(), "", runs.len(), &total));
@@ -459,14 +459,6 @@ fn compute_row(label: String, body: &str, runs: usize, v: &[f64; 7]) -> Vec<Cell
         },
         (v[6] as u64).into(),
     ]
-}
-
-/// "evolving" or "frozen".
-pub fn body_name(b: BodyMode) -> &'static str {
-    match b {
-        BodyMode::Evolving => "evolving",
-        BodyMode::Frozen => "frozen",
-    }
 }
 
 /// The study's settings: every configuration key with its value (or values, where runs
@@ -597,7 +589,7 @@ pub fn per_generation(runs: &[RunSeries]) -> Table {
                 for (g, s) in over_runs(&series) {
                     t.push(vec![
                         c.label().into(),
-                        body_name(body).into(),
+                        body.name().into(),
                         u64::from(g).into(),
                         name.clone().into(),
                         s.n.into(),
@@ -778,7 +770,7 @@ pub fn runs_table(runs: &[RunSeries]) -> Table {
             (r.record.run_id as u64).into(),
             query_label(r.condition.query).into(),
             system_label(r.condition.system).into(),
-            body_name(r.body).into(),
+            r.body.name().into(),
             u64::from(r.record.repetition).into(),
             r.record.config.seed.into(),
             r.generations.len().into(),

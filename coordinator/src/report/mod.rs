@@ -126,7 +126,7 @@ pub fn missing(runs: &[RunSeries]) -> Vec<String> {
                  is left out of the per-generation figures and tables.",
                 r.record.run_id,
                 r.condition.label(),
-                analysis::body_name(r.body),
+                r.body.name(),
                 r.record.repetition,
             ));
             continue;
@@ -136,7 +136,7 @@ pub fn missing(runs: &[RunSeries]) -> Vec<String> {
              completed generation is used as its final one.",
             r.record.run_id,
             r.condition.label(),
-            analysis::body_name(r.body),
+            r.body.name(),
             r.record.repetition,
             r.generations.len(),
             r.record.config.generations

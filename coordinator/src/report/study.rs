@@ -53,7 +53,7 @@ impl Condition {
 
     /// "bfs-lamarckian", for file names.
     pub fn slug(self) -> String {
-        format!("{}-{}", self.query.name(), system_name(self.system))
+        format!("{}-{}", self.query.name(), self.system.name())
     }
 }
 
@@ -70,14 +70,6 @@ pub fn system_label(s: System) -> &'static str {
     match s {
         System::Lamarckian => "Lamarckian",
         System::Darwinian => "Darwinian",
-    }
-}
-
-/// "lamarckian" or "darwinian".
-pub fn system_name(s: System) -> &'static str {
-    match s {
-        System::Lamarckian => "lamarckian",
-        System::Darwinian => "darwinian",
     }
 }
 

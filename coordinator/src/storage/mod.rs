@@ -15,6 +15,7 @@ use coevo_common::genotype::BodyGenotype;
 use coevo_common::genotype::brain::BrainGenotype;
 use coevo_common::genotype::cppn::InnovationTracker;
 use coevo_common::measures::Measures;
+use coevo_proto::outcome::{FailureKind, JobFailure};
 use rusqlite::{Connection, OptionalExtension, params};
 use std::path::{Path, PathBuf};
 
@@ -256,8 +257,8 @@ impl Store {
                 "INSERT INTO runs (query, system, body, repetition, seed, config) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
                 params![
                     config.query.name(),
-                    crate::experiment::system_name(config.system),
-                    crate::experiment::body_name(config.body),
+                    config.system.name(),
+                    config.body.name(),
                     repetition,
                     config.seed as i64,
                     config.to_toml()
@@ -325,7 +326,7 @@ impl Store {
                     r.simulations as i64,
                     r.physics_steps as i64,
                     r.science_version,
-                    ind.error,
+                    ind.error.as_ref().map(ToString::to_string),
                     ind.cpu_seconds
                 ],
             )
@@ -498,7 +499,12 @@ impl Store {
                 invalid_simulations: raw.invalid_simulations,
                 science_version: raw.science_version,
             },
-            error: raw.error,
+            // Stored in its Display form; text without a known kind (older databases) reads
+            // as an evaluation failure.
+            error: raw.error.map(|e| {
+                e.parse()
+                    .unwrap_or_else(|_| JobFailure::new(FailureKind::Evaluation, e))
+            }),
             cpu_seconds: raw.cpu_seconds,
         };
         individual.result.restore_learned_brain(&individual.brain);

@@ -1,0 +1,759 @@
+//! The job queue: where every job of the current batch is (queued, running on a named worker
+//! under a lease, done, or failed), as a pure state machine. Time is passed in (`now`), so
+//! leases, renewals, expiry and requeueing are tested without sleeping.
+//!
+//! The rules (README, "What holds under faults"):
+//!
+//! * A lease lives until `expires`; a heartbeat that lists the job renews it. A job leased to a
+//!   worker but missing from that worker's heartbeats, or whose lease expired, or whose worker
+//!   left or was lost, is queued again. None of these counts as a failure: the network never
+//!   changes results.
+//! * A failure counts only when the lease holder reports it (or its result fails validation).
+//!   A job whose failures come from [`PoisonRule::workers`] distinct workers, or number
+//!   [`PoisonRule::failures`] in all, is a poison job: it ends failed, with every attempt's
+//!   error.
+//! * A valid result for a job that is not finished is accepted from whichever worker and
+//!   attempt delivers it first. A later one is compared with the first by digest: a
+//!   difference is nondeterminism, reported with both workers' names.
+
+use coevo_common::evaluate::Job;
+use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
+use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// A job's id on the wire: a digest of the job's run, individual and bytes, so it is the same
+/// in every coordinator process of a study and unknown to any other study.
+pub type JobId = u64;
+
+/// A registered worker's id.
+pub type WorkerId = String;
+
+/// The wire form of a job: its JSON without the brain, and the brain's bytes.
+pub type WireJob = Arc<(Vec<u8>, Vec<u8>)>;
+
+/// One job to queue: its id, its index in the batch, the job and its wire form.
+#[derive(Debug, Clone)]
+pub struct QueuedJob {
+    /// The id.
+    pub id: JobId,
+    /// Its index in the driver's batch.
+    pub index: usize,
+    /// The job.
+    pub job: Arc<Job>,
+    /// Its wire form.
+    pub wire: WireJob,
+}
+
+/// When a job is given up as poison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoisonRule {
+    /// Failures reported by this many distinct workers make a job poison.
+    pub workers: usize,
+    /// So do this many failures in all (a cluster of one worker).
+    pub failures: usize,
+}
+
+/// Where a job is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobState {
+    /// Waiting for a worker.
+    Queued,
+    /// Leased to `worker`.
+    Running {
+        /// The lease holder.
+        worker: WorkerId,
+        /// Which lease of the job this is (1 first).
+        attempt: u32,
+        /// When the lease was handed out.
+        leased_at: Instant,
+        /// When it expires unless renewed.
+        expires: Instant,
+    },
+    /// Finished: a result was accepted from `worker`.
+    Done {
+        /// Who delivered it.
+        worker: WorkerId,
+        /// The digest of the accepted result.
+        digest: u64,
+    },
+    /// Given up (poison).
+    Failed,
+}
+
+/// One failed attempt, kept with the job.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AttemptFailure {
+    /// Who reported it.
+    pub worker: WorkerId,
+    /// The lease it ended.
+    pub attempt: u32,
+    /// What went wrong.
+    pub failure: JobFailure,
+}
+
+/// Why a lease went back to the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LostBecause {
+    /// The lease expired (no heartbeat renewed it).
+    Expired,
+    /// The worker's heartbeats stopped listing the job.
+    MissingFromHeartbeat,
+    /// The worker deregistered or was lost.
+    WorkerGone,
+}
+
+struct Entry {
+    queued: QueuedJob,
+    state: JobState,
+    leases: u32,
+    failures: Vec<AttemptFailure>,
+}
+
+/// A lease handed to a worker.
+#[derive(Debug, Clone)]
+pub struct Lease {
+    /// The job id.
+    pub id: JobId,
+    /// Which lease of the job this is (1 first).
+    pub attempt: u32,
+    /// The job as it travels.
+    pub wire: WireJob,
+    /// The job itself (for the coordinator's own threads).
+    pub job: Arc<Job>,
+}
+
+/// What a delivered result did.
+#[derive(Debug, Clone)]
+pub enum ResultOutcome {
+    /// The first result for the job: it is done. The batch index and the result go to the
+    /// driver.
+    Accepted {
+        /// The job's index in the batch.
+        index: usize,
+        /// The result, its learned brain restored.
+        evaluated: Box<Evaluated>,
+    },
+    /// The job was done already; `identical` says whether this result equals the first.
+    Duplicate {
+        /// Who delivered the first result.
+        first_worker: WorkerId,
+        /// Whether the digests agree.
+        identical: bool,
+    },
+}
+
+/// What a reported failure did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FailureOutcome {
+    /// Counted; the job is queued again.
+    Requeued,
+    /// Counted, and the job is now poison: the failure (with every attempt) goes to the
+    /// driver.
+    Poisoned {
+        /// The job's index in the batch.
+        index: usize,
+        /// The job's failure.
+        failure: JobFailure,
+    },
+    /// Ignored: the reporter does not hold the job's current lease, or it is finished.
+    Stale,
+}
+
+/// How many jobs are where.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct QueueCounts {
+    /// Waiting for a worker.
+    pub queued: usize,
+    /// Leased.
+    pub running: usize,
+    /// Finished with a result.
+    pub done: usize,
+    /// Given up as poison.
+    pub failed: usize,
+}
+
+/// The queue of the current batch, and the digests of earlier batches' results (so a late
+/// duplicate is still compared).
+#[derive(Default)]
+pub struct JobQueue {
+    entries: HashMap<JobId, Entry>,
+    order: VecDeque<JobId>,
+    earlier: HashMap<JobId, (WorkerId, u64)>,
+    lease_expiries: u64,
+    requeues: u64,
+}
+
+/// Results of this many earlier jobs are remembered for duplicate comparison.
+const REMEMBERED: usize = 200_000;
+
+impl JobQueue {
+    /// An empty queue.
+    pub fn new() -> JobQueue {
+        JobQueue::default()
+    }
+
+    /// Replaces the batch: the previous one's finished jobs are remembered for duplicate
+    /// comparison, its unfinished ones dropped.
+    pub fn submit(&mut self, jobs: Vec<QueuedJob>) {
+        if self.earlier.len() > REMEMBERED {
+            self.earlier.clear();
+        }
+        for (id, e) in self.entries.drain() {
+            if let JobState::Done { worker, digest } = e.state {
+                self.earlier.insert(id, (worker, digest));
+            }
+        }
+        self.order.clear();
+        for q in jobs {
+            self.order.push_back(q.id);
+            self.entries.insert(
+                q.id,
+                Entry {
+                    queued: q,
+                    state: JobState::Queued,
+                    leases: 0,
+                    failures: Vec::new(),
+                },
+            );
+        }
+    }
+
+    /// Drops the batch (the driver stopped).
+    pub fn cancel(&mut self) {
+        self.submit(Vec::new());
+    }
+
+    /// Whether `id` is a job of this coordinator (of this batch or an earlier one).
+    pub fn knows(&self, id: JobId) -> bool {
+        self.entries.contains_key(&id) || self.earlier.contains_key(&id)
+    }
+
+    /// Where job `id` is (None: not in this batch).
+    pub fn state(&self, id: JobId) -> Option<&JobState> {
+        self.entries.get(&id).map(|e| &e.state)
+    }
+
+    /// The failed attempts kept with job `id`.
+    pub fn failures(&self, id: JobId) -> &[AttemptFailure] {
+        self.entries.get(&id).map_or(&[], |e| &e.failures)
+    }
+
+    /// Leases up to `n` queued jobs to `worker`, valid until `expires`. Jobs that already
+    /// failed on this worker are left for others while other jobs wait.
+    pub fn lease(&mut self, worker: &str, n: usize, now: Instant, expires: Instant) -> Vec<Lease> {
+        let mut out = Vec::new();
+        let mut skipped = Vec::new();
+        while out.len() < n {
+            let Some(id) = self.order.pop_front() else {
+                break;
+            };
+            let Some(e) = self.entries.get_mut(&id) else {
+                continue;
+            };
+            if e.state != JobState::Queued {
+                continue;
+            }
+            if e.failures.iter().any(|f| f.worker == worker) {
+                skipped.push(id);
+                continue;
+            }
+            out.push(Self::grant(e, id, worker, now, expires));
+        }
+        // Nothing else to do: a worker may retry a job that failed on it.
+        while out.len() < n
+            && let Some(id) = skipped.pop()
+        {
+            if let Some(e) = self.entries.get_mut(&id) {
+                out.push(Self::grant(e, id, worker, now, expires));
+            }
+        }
+        for id in skipped.into_iter().rev() {
+            self.order.push_front(id);
+        }
+        out
+    }
+
+    fn grant(e: &mut Entry, id: JobId, worker: &str, now: Instant, expires: Instant) -> Lease {
+        e.leases += 1;
+        e.state = JobState::Running {
+            worker: worker.to_string(),
+            attempt: e.leases,
+            leased_at: now,
+            expires,
+        };
+        Lease {
+            id,
+            attempt: e.leases,
+            wire: e.queued.wire.clone(),
+            job: e.queued.job.clone(),
+        }
+    }
+
+    fn requeue(&mut self, id: JobId) {
+        if let Some(e) = self.entries.get_mut(&id) {
+            e.state = JobState::Queued;
+            // Lost work goes first: it is the oldest.
+            self.order.push_front(id);
+            self.requeues += 1;
+        }
+    }
+
+    /// A heartbeat of `worker` listing `running`: those of its leases are renewed until
+    /// `expires`; those it leased more than `missing_after` ago and no longer lists are queued
+    /// again (returned).
+    pub fn renew(
+        &mut self,
+        worker: &str,
+        running: &[JobId],
+        now: Instant,
+        expires: Instant,
+        missing_after: Duration,
+    ) -> Vec<JobId> {
+        let mut missing = Vec::new();
+        for (id, e) in &mut self.entries {
+            if let JobState::Running {
+                worker: w,
+                leased_at,
+                expires: until,
+                ..
+            } = &mut e.state
+                && w == worker
+            {
+                if running.contains(id) {
+                    *until = (*until).max(expires);
+                } else if now.saturating_duration_since(*leased_at) > missing_after {
+                    missing.push(*id);
+                }
+            }
+        }
+        missing.sort_unstable();
+        for &id in &missing {
+            self.requeue(id);
+        }
+        missing
+    }
+
+    /// Queues again every lease past its expiry (returned).
+    pub fn expire(&mut self, now: Instant) -> Vec<JobId> {
+        let mut expired: Vec<JobId> = self
+            .entries
+            .iter()
+            .filter(|(_, e)| matches!(e.state, JobState::Running { expires, .. } if now > expires))
+            .map(|(id, _)| *id)
+            .collect();
+        expired.sort_unstable();
+        for &id in &expired {
+            self.requeue(id);
+        }
+        self.lease_expiries += expired.len() as u64;
+        expired
+    }
+
+    /// Queues again every lease `worker` holds (it left or was lost); returns them.
+    pub fn release(&mut self, worker: &str) -> Vec<JobId> {
+        let mut held = self.held_by(worker);
+        held.sort_unstable();
+        for &id in &held {
+            self.requeue(id);
+        }
+        held
+    }
+
+    /// The jobs leased to `worker`.
+    pub fn held_by(&self, worker: &str) -> Vec<JobId> {
+        self.entries
+            .iter()
+            .filter(|(_, e)| matches!(&e.state, JobState::Running { worker: w, .. } if w == worker))
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// Moves every lease's expiry to at least `until` (after the coordinator itself stalled,
+    /// nobody could renew).
+    pub fn extend_all(&mut self, until: Instant) {
+        for e in self.entries.values_mut() {
+            if let JobState::Running { expires, .. } = &mut e.state {
+                *expires = (*expires).max(until);
+            }
+        }
+    }
+
+    /// A valid result for `id` from `worker`, with the digest of its wire form. `None`: the
+    /// job is unknown (neither in this batch nor remembered from an earlier one).
+    pub fn complete(
+        &mut self,
+        worker: &str,
+        id: JobId,
+        digest: u64,
+        mut evaluated: Evaluated,
+    ) -> Option<ResultOutcome> {
+        if let Some((first, d)) = self.earlier.get(&id) {
+            return Some(ResultOutcome::Duplicate {
+                first_worker: first.clone(),
+                identical: *d == digest,
+            });
+        }
+        let e = self.entries.get_mut(&id)?;
+        match &e.state {
+            JobState::Done {
+                worker: first,
+                digest: d,
+            } => Some(ResultOutcome::Duplicate {
+                first_worker: first.clone(),
+                identical: *d == digest,
+            }),
+            // A poison job's late result: the job was given up; keep it given up (the
+            // driver has stored it), but the result is the better news, so say so.
+            JobState::Failed => Some(ResultOutcome::Duplicate {
+                first_worker: String::new(),
+                identical: false,
+            }),
+            JobState::Queued | JobState::Running { .. } => {
+                evaluated.result.restore_learned_brain(&e.queued.job.brain);
+                e.state = JobState::Done {
+                    worker: worker.to_string(),
+                    digest,
+                };
+                Some(ResultOutcome::Accepted {
+                    index: e.queued.index,
+                    evaluated: Box::new(evaluated),
+                })
+            }
+        }
+    }
+
+    /// A failure of lease `attempt` of `id` reported by (or found in the result of) `worker`.
+    /// `active` are the workers that could take the job now: once it failed on all of them
+    /// there is nobody left to try and it is poison too (the science is deterministic, so the
+    /// same worker would fail it again). `None`: the job is unknown.
+    pub fn fail(
+        &mut self,
+        worker: &str,
+        id: JobId,
+        attempt: u32,
+        failure: JobFailure,
+        rule: PoisonRule,
+        active: &[&str],
+    ) -> Option<FailureOutcome> {
+        if self.earlier.contains_key(&id) {
+            return Some(FailureOutcome::Stale);
+        }
+        let e = self.entries.get_mut(&id)?;
+        let holds = matches!(
+            &e.state,
+            JobState::Running { worker: w, attempt: a, .. } if w == worker && *a == attempt
+        );
+        if !holds {
+            return Some(FailureOutcome::Stale);
+        }
+        e.failures.push(AttemptFailure {
+            worker: worker.to_string(),
+            attempt,
+            failure,
+        });
+        let mut workers: Vec<&str> = e.failures.iter().map(|f| f.worker.as_str()).collect();
+        workers.sort_unstable();
+        workers.dedup();
+        // Only a deterministic refusal is certain to repeat on the same worker; a panic or an
+        // invalid result may not, so those wait for the failure limits.
+        let deterministic = matches!(
+            e.failures[0].failure.kind,
+            FailureKind::Evaluation | FailureKind::InvalidJob
+        );
+        let nobody_left = deterministic && active.iter().all(|w| workers.contains(w));
+        if workers.len() >= rule.workers || e.failures.len() >= rule.failures || nobody_left {
+            e.state = JobState::Failed;
+            let first = &e.failures[0].failure;
+            if e.failures.len() == 1 {
+                // Failed once, with nobody left to try: the failure itself (what a run on one
+                // machine stores).
+                return Some(FailureOutcome::Poisoned {
+                    index: e.queued.index,
+                    failure: first.clone(),
+                });
+            }
+            let attempts: Vec<String> = e
+                .failures
+                .iter()
+                .map(|f| format!("attempt {} on {}: {}", f.attempt, f.worker, f.failure))
+                .collect();
+            Some(FailureOutcome::Poisoned {
+                index: e.queued.index,
+                failure: JobFailure::new(
+                    first.kind,
+                    format!(
+                        "{} (poison: failed {} time(s) on {} worker(s): {})",
+                        first.message,
+                        e.failures.len(),
+                        workers.len(),
+                        attempts.join("; ")
+                    ),
+                ),
+            })
+        } else {
+            self.requeue(id);
+            Some(FailureOutcome::Requeued)
+        }
+    }
+
+    /// How many jobs are where.
+    pub fn counts(&self) -> QueueCounts {
+        let mut c = QueueCounts::default();
+        for e in self.entries.values() {
+            match e.state {
+                JobState::Queued => c.queued += 1,
+                JobState::Running { .. } => c.running += 1,
+                JobState::Done { .. } => c.done += 1,
+                JobState::Failed => c.failed += 1,
+            }
+        }
+        c
+    }
+
+    /// Leases expired so far, and leases queued again for any reason.
+    pub fn lost_leases(&self) -> (u64, u64) {
+        (self.lease_expiries, self.requeues)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coevo_common::evaluate::placeholder;
+
+    fn job(seed: u64) -> QueuedJob {
+        let (candidates, _) =
+            crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
+        let job = candidates[seed as usize % candidates.len()].job.clone();
+        QueuedJob {
+            id: seed,
+            index: seed as usize,
+            wire: Arc::new(coevo_proto::convert::encode_job(&job)),
+            job: Arc::new(job),
+        }
+    }
+
+    fn evaluated(q: &JobQueue, id: JobId) -> Evaluated {
+        let e = &q.entries[&id];
+        Evaluated {
+            result: placeholder(&e.queued.job),
+            cpu_seconds: 1.0,
+        }
+    }
+
+    const RULE: PoisonRule = PoisonRule {
+        workers: 2,
+        failures: 3,
+    };
+    const S: Duration = Duration::from_secs(1);
+    const AB: &[&str] = &["a", "b"];
+
+    fn queue(n: u64) -> JobQueue {
+        let mut q = JobQueue::new();
+        q.submit((0..n).map(job).collect());
+        q
+    }
+
+    #[test]
+    fn a_lease_runs_until_it_expires_unless_renewed() {
+        let t0 = Instant::now();
+        let mut q = queue(2);
+        let l = q.lease("a", 1, t0, t0 + 3 * S);
+        assert_eq!((l.len(), l[0].id, l[0].attempt), (1, 0, 1));
+        assert_eq!(q.counts().running, 1);
+        // Renewed by a heartbeat listing it: still running after the first expiry.
+        assert!(q.renew("a", &[0], t0 + 2 * S, t0 + 5 * S, S).is_empty());
+        assert!(q.expire(t0 + 4 * S).is_empty());
+        // Not renewed again: queued, first in line, and the next lease is attempt 2.
+        assert_eq!(q.expire(t0 + 6 * S), vec![0]);
+        assert_eq!(q.state(0), Some(&JobState::Queued));
+        let l = q.lease("b", 1, t0 + 6 * S, t0 + 9 * S);
+        assert_eq!((l[0].id, l[0].attempt), (0, 2));
+        // Lost leases are not failures.
+        assert!(q.failures(0).is_empty());
+        assert_eq!(q.lost_leases(), (1, 1));
+    }
+
+    #[test]
+    fn a_job_missing_from_its_workers_heartbeats_is_requeued() {
+        let t0 = Instant::now();
+        let mut q = queue(3);
+        q.lease("a", 2, t0, t0 + 10 * S);
+        // Just leased: a heartbeat sent before the worker saw the lease does not requeue it.
+        assert!(q.renew("a", &[], t0, t0 + 10 * S, S).is_empty());
+        // Later the worker lists only job 1 (the fetch answer for job 0 was lost).
+        assert_eq!(q.renew("a", &[1], t0 + 2 * S, t0 + 10 * S, S), vec![0]);
+        assert_eq!(q.state(0), Some(&JobState::Queued));
+        assert!(matches!(q.state(1), Some(JobState::Running { .. })));
+        // Another worker's heartbeat touches nothing of a's.
+        assert!(q.renew("b", &[], t0 + 3 * S, t0 + 10 * S, S).is_empty());
+        assert_eq!(
+            q.counts(),
+            QueueCounts {
+                queued: 2,
+                running: 1,
+                done: 0,
+                failed: 0
+            }
+        );
+    }
+
+    #[test]
+    fn a_leaving_worker_gives_its_leases_back() {
+        let t0 = Instant::now();
+        let mut q = queue(3);
+        q.lease("a", 2, t0, t0 + S);
+        q.lease("b", 1, t0, t0 + S);
+        let mut back = q.release("a");
+        back.sort();
+        assert_eq!(back, vec![0, 1]);
+        assert_eq!(q.held_by("b"), vec![2]);
+        assert_eq!(q.counts().queued, 2);
+    }
+
+    #[test]
+    fn the_first_valid_result_wins_from_any_worker_and_duplicates_are_compared() {
+        let t0 = Instant::now();
+        let mut q = queue(1);
+        q.lease("a", 1, t0, t0 + S);
+        q.expire(t0 + 2 * S);
+        q.lease("b", 1, t0 + 2 * S, t0 + 3 * S);
+        // a's late result (its lease expired) is accepted: the science is deterministic.
+        let ev = evaluated(&q, 0);
+        assert!(matches!(
+            q.complete("a", 0, 7, ev.clone()),
+            Some(ResultOutcome::Accepted { index: 0, .. })
+        ));
+        assert_eq!(
+            q.state(0),
+            Some(&JobState::Done {
+                worker: "a".into(),
+                digest: 7
+            })
+        );
+        // b's copy: identical, or not (nondeterminism, naming the first worker).
+        assert!(matches!(
+            q.complete("b", 0, 7, ev.clone()),
+            Some(ResultOutcome::Duplicate { identical: true, ref first_worker }) if first_worker == "a"
+        ));
+        assert!(matches!(
+            q.complete("b", 0, 8, ev.clone()),
+            Some(ResultOutcome::Duplicate {
+                identical: false,
+                ..
+            })
+        ));
+        // A later batch still compares this job's late copies.
+        q.submit(vec![job(5)]);
+        assert!(q.knows(0));
+        assert!(matches!(
+            q.complete("c", 0, 7, ev.clone()),
+            Some(ResultOutcome::Duplicate {
+                identical: true,
+                ..
+            })
+        ));
+        assert!(q.complete("c", 99, 7, ev).is_none(), "an unknown job");
+    }
+
+    #[test]
+    fn failures_count_only_from_the_lease_holder_and_poison_needs_two_workers() {
+        let t0 = Instant::now();
+        let f = |m: &str| JobFailure::new(FailureKind::Evaluation, m);
+        let mut q = queue(2);
+        let l = q.lease("a", 1, t0, t0 + S);
+        assert_eq!(l[0].id, 0);
+        // Not the holder, or an old attempt: ignored.
+        assert_eq!(
+            q.fail("b", 0, 1, f("x"), RULE, AB),
+            Some(FailureOutcome::Stale)
+        );
+        assert_eq!(
+            q.fail("a", 0, 2, f("x"), RULE, AB),
+            Some(FailureOutcome::Stale)
+        );
+        assert_eq!(q.fail("a", 9, 1, f("x"), RULE, AB), None);
+        // The holder's failure counts and requeues; the job goes to another worker first.
+        assert_eq!(
+            q.fail("a", 0, 1, f("bad body"), RULE, AB),
+            Some(FailureOutcome::Requeued)
+        );
+        let l = q.lease("a", 1, t0, t0 + S);
+        assert_eq!(
+            l[0].id, 1,
+            "a gets the other job, not the one that failed on it"
+        );
+        let l = q.lease("b", 1, t0, t0 + S);
+        assert_eq!((l[0].id, l[0].attempt), (0, 2));
+        match q.fail("b", 0, 2, f("bad body"), RULE, AB) {
+            Some(FailureOutcome::Poisoned { index, failure }) => {
+                assert_eq!(index, 0);
+                assert_eq!(failure.kind, FailureKind::Evaluation);
+                assert!(
+                    failure
+                        .message
+                        .starts_with("bad body (poison: failed 2 time(s) on 2 worker(s)"),
+                    "{}",
+                    failure.message
+                );
+                assert!(
+                    failure.message.contains("attempt 1 on a")
+                        && failure.message.contains("attempt 2 on b")
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(q.counts().failed, 1);
+        // A result arriving for a poison job changes nothing.
+        let ev = evaluated(&q, 0);
+        assert!(matches!(
+            q.complete("c", 0, 1, ev),
+            Some(ResultOutcome::Duplicate { .. })
+        ));
+        assert_eq!(q.state(0), Some(&JobState::Failed));
+    }
+
+    #[test]
+    fn a_job_that_failed_on_every_worker_there_is_gives_up_at_once() {
+        let t0 = Instant::now();
+        let refused = JobFailure::new(FailureKind::Evaluation, "a bad body");
+        let mut q = queue(1);
+        let l = q.lease("a", 1, t0, t0 + S);
+        let out = q
+            .fail("a", 0, l[0].attempt, refused.clone(), RULE, &["a"])
+            .unwrap();
+        // Failed once: the science's own error, as a run on one machine stores it.
+        assert_eq!(
+            out,
+            FailureOutcome::Poisoned {
+                index: 0,
+                failure: refused
+            }
+        );
+        // A panic may not repeat: the only worker retries it up to the failure limit.
+        let f = JobFailure::new(FailureKind::Panic, "boom");
+        let mut q = queue(1);
+        for attempt in 1..=3 {
+            let l = q.lease("a", 1, t0, t0 + S);
+            assert_eq!(
+                (l[0].id, l[0].attempt),
+                (0, attempt),
+                "retried on the only worker"
+            );
+            let out = q.fail("a", 0, attempt, f.clone(), RULE, &["a"]).unwrap();
+            assert_eq!(matches!(out, FailureOutcome::Poisoned { .. }), attempt == 3);
+        }
+        assert_eq!(q.failures(0).len(), 3);
+    }
+
+    #[test]
+    fn a_stall_extends_every_lease() {
+        let t0 = Instant::now();
+        let mut q = queue(2);
+        q.lease("a", 2, t0, t0 + S);
+        q.extend_all(t0 + 10 * S);
+        assert!(q.expire(t0 + 5 * S).is_empty());
+        assert_eq!(q.expire(t0 + 11 * S).len(), 2);
+    }
+}

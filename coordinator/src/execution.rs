@@ -1,0 +1,415 @@
+//! How an experiment command executes: its settings, validated once ([`ExecutionConfig`],
+//! built from the command line with `TryFrom`, or directly by tests), the database it writes
+//! ([`open_experiment`]), and [`run`], which drives every run of the database to its end on
+//! this machine's threads and, with a listen address, on remote workers served over gRPC,
+//! until done or until the shutdown future resolves (then it stops leasing, waits up to the
+//! drain timeout for the jobs in flight, stores them and returns).
+
+use crate::cli::{ConfigArgs, ExecutionArgs};
+use crate::dispatch::auth::{self, AuthError};
+use crate::dispatch::queue::PoisonRule;
+use crate::dispatch::service::{self, TlsIdentity};
+use crate::dispatch::{Dispatch, DispatchConfig};
+use crate::evaluator::{self, EvalFn, QueueEvaluator};
+use crate::experiment::config::{ConfigError, ExperimentConfig, Preset};
+use crate::experiment::driver::{self, DriveSummary};
+use crate::progress::Progress;
+use crate::shutdown::StopSignal;
+use crate::storage::{Store, StoreError};
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Why an experiment could not be set up or run.
+#[derive(Debug, thiserror::Error)]
+pub enum ExecutionError {
+    /// A setting is out of range or inconsistent.
+    #[error("{0}")]
+    Setting(String),
+    /// The token, or serving without one.
+    #[error(transparent)]
+    Auth(#[from] AuthError),
+    /// A file cannot be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The experiment configuration.
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    /// The database.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// The listen address cannot be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Listen {
+        /// The address.
+        addr: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The async runtime or the server failed.
+    #[error("the coordinator's server: {0}")]
+    Server(String),
+}
+
+/// The coordinator's `[dispatch]` settings in a `--config` TOML file (flags override them).
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DispatchFile {
+    /// How often workers heartbeat (ms).
+    pub heartbeat_interval_ms: Option<u64>,
+    /// When a lease or a silent worker is lost (ms).
+    pub lease_timeout_ms: Option<u64>,
+    /// Distinct workers a job may fail on before it is poison.
+    pub poison_workers: Option<usize>,
+    /// Failures in all before a job is poison.
+    pub poison_failures: Option<usize>,
+    /// How long a stop waits for the jobs in flight (s).
+    pub drain_timeout_secs: Option<u64>,
+}
+
+impl DispatchFile {
+    /// Splits a `--config` file into its `[dispatch]` table and the rest (the experiment
+    /// configuration, as TOML text; empty when there is none).
+    pub fn split(text: &str) -> Result<(DispatchFile, Option<String>), ExecutionError> {
+        let mut value: toml::Table = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse(e.to_string().trim().to_string()))?;
+        let dispatch = match value.remove("dispatch") {
+            None => DispatchFile::default(),
+            Some(v) => v.try_into().map_err(|e: toml::de::Error| {
+                ExecutionError::Setting(format!("[dispatch]: {}", e.to_string().trim()))
+            })?,
+        };
+        let rest = (!value.is_empty()).then(|| toml::to_string(&value).unwrap_or_default());
+        Ok((dispatch, rest))
+    }
+
+    /// Fills the flags not given on the command line.
+    pub fn fill(&self, args: &mut ExecutionArgs) {
+        args.heartbeat_interval_ms = args.heartbeat_interval_ms.or(self.heartbeat_interval_ms);
+        args.lease_timeout_ms = args.lease_timeout_ms.or(self.lease_timeout_ms);
+        args.poison_workers = args.poison_workers.or(self.poison_workers);
+        args.poison_failures = args.poison_failures.or(self.poison_failures);
+        args.drain_timeout_secs = args.drain_timeout_secs.or(self.drain_timeout_secs);
+    }
+}
+
+/// Serving remote workers.
+#[derive(Debug, Clone)]
+pub struct ServerConfig {
+    /// Where to listen.
+    pub listen: SocketAddr,
+    /// The shared token (None: none required; only on loopback unless `insecure`).
+    pub token: Option<String>,
+    /// Serve over TLS with this identity.
+    pub tls: Option<TlsIdentity>,
+}
+
+/// Everything an experiment command needs to execute, validated.
+#[derive(Debug, Clone)]
+pub struct ExecutionConfig {
+    /// Evaluation threads of this machine.
+    pub local_threads: usize,
+    /// Serve remote workers, or not.
+    pub server: Option<ServerConfig>,
+    /// Leases, heartbeats and the poison rule.
+    pub dispatch: DispatchConfig,
+    /// How long a stop waits for the jobs in flight.
+    pub drain_timeout: Duration,
+    /// Print nothing but errors.
+    pub quiet: bool,
+}
+
+impl ExecutionConfig {
+    /// `threads` threads of this machine, no server, default settings.
+    pub fn local(threads: usize) -> ExecutionConfig {
+        ExecutionConfig {
+            local_threads: threads.max(1),
+            server: None,
+            dispatch: DispatchConfig::default(),
+            drain_timeout: Duration::from_secs(60),
+            quiet: true,
+        }
+    }
+}
+
+impl TryFrom<&ExecutionArgs> for ExecutionConfig {
+    type Error = ExecutionError;
+
+    fn try_from(a: &ExecutionArgs) -> Result<ExecutionConfig, ExecutionError> {
+        let defaults = DispatchConfig::default();
+        let dispatch = DispatchConfig {
+            heartbeat_interval: a
+                .heartbeat_interval_ms
+                .map_or(defaults.heartbeat_interval, Duration::from_millis),
+            lease_timeout: a
+                .lease_timeout_ms
+                .map_or(defaults.lease_timeout, Duration::from_millis),
+            poison: PoisonRule {
+                workers: a.poison_workers.unwrap_or(defaults.poison.workers),
+                failures: a.poison_failures.unwrap_or(defaults.poison.failures),
+            },
+        };
+        dispatch.validate().map_err(ExecutionError::Setting)?;
+        let drain = a.drain_timeout_secs.unwrap_or(60);
+        if drain > 86_400 {
+            return Err(ExecutionError::Setting(format!(
+                "drain_timeout_secs = {drain} must be at most 86400"
+            )));
+        }
+        let threads = a.threads.unwrap_or_else(evaluator::available_threads);
+        if threads == 0 || threads > 4096 {
+            return Err(ExecutionError::Setting(format!(
+                "--threads {threads} must be in 1..=4096"
+            )));
+        }
+        let token = a.token_file.as_deref().map(auth::read_token).transpose()?;
+        let server = match &a.listen {
+            None => None,
+            Some(addr) => {
+                let listen = addr
+                    .to_socket_addrs()
+                    .ok()
+                    .and_then(|mut it| it.next())
+                    .ok_or_else(|| {
+                        ExecutionError::Setting(format!(
+                            "--listen {addr} is not an address (e.g. 0.0.0.0:50051)"
+                        ))
+                    })?;
+                auth::check_exposure(listen, token.as_deref(), a.insecure)?;
+                let read = |p: &Path| {
+                    std::fs::read(p).map_err(|source| ExecutionError::Read {
+                        path: p.to_path_buf(),
+                        source,
+                    })
+                };
+                let tls = match (&a.tls_cert, &a.tls_key) {
+                    (Some(cert), Some(key)) => Some(TlsIdentity {
+                        cert_pem: read(cert)?,
+                        key_pem: read(key)?,
+                    }),
+                    _ => None,
+                };
+                Some(ServerConfig { listen, token, tls })
+            }
+        };
+        let local_threads = match &server {
+            None => threads,
+            Some(_) => a.local_threads.unwrap_or(threads),
+        };
+        Ok(ExecutionConfig {
+            local_threads,
+            server,
+            dispatch,
+            drain_timeout: Duration::from_secs(drain),
+            quiet: a.quiet,
+        })
+    }
+}
+
+/// Creates the database of a new experiment from the preset, the `--config` file's
+/// experiment keys and `plan`, or (with `resume`) opens the stored one.
+pub fn open_experiment(
+    config: &ConfigArgs,
+    experiment_toml: Option<&str>,
+    resume: bool,
+    db: &Path,
+    plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
+) -> Result<Store, ExecutionError> {
+    if resume {
+        if experiment_toml.is_some() {
+            return Err(ExecutionError::Setting(
+                "with --resume the stored configuration is kept: --config may hold only a [dispatch] table".into(),
+            ));
+        }
+        return Ok(Store::open(db)?);
+    }
+    let preset: Preset = config.preset.parse().map_err(ExecutionError::Setting)?;
+    let mut base = match experiment_toml {
+        Some(text) => ExperimentConfig::from_toml(preset, text)?,
+        None => preset.config(),
+    };
+    if let Some(seed) = config.seed {
+        base.seed = seed;
+    }
+    let runs = plan(base)?;
+    let store = Store::create(db)?;
+    for (repetition, c) in &runs {
+        store.add_run(*repetition, c)?;
+    }
+    Ok(store)
+}
+
+/// What [`run`] did.
+#[derive(Debug, Clone)]
+pub struct Executed {
+    /// The drive's summary (`interrupted` when a stop ended it early).
+    pub summary: DriveSummary,
+    /// The address the server listened on.
+    pub bound: Option<SocketAddr>,
+}
+
+/// Drives every unfinished run of `store` to its end with `eval` on this machine's threads
+/// and (with a server) on remote workers, until done or `shutdown` resolves.
+pub fn run(
+    config: &ExecutionConfig,
+    store: &Store,
+    progress: &mut Progress,
+    eval: EvalFn,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<Executed, ExecutionError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("coevo-coordinator")
+        .enable_all()
+        .build()
+        .map_err(|e| ExecutionError::Server(e.to_string()))?;
+    let stop = StopSignal::new();
+    {
+        let stop = stop.clone();
+        runtime.spawn(async move {
+            shutdown.await;
+            tracing::warn!("stop requested");
+            stop.stop();
+        });
+    }
+    // Worker ids of successive coordinator processes differ (a reconnecting worker's old id
+    // is never mistaken for someone else's).
+    let epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_millis() as u64 & 0xFF_FFFF);
+    let dispatch = Dispatch::new(config.dispatch.clone(), epoch, config.local_threads as u32);
+    let evaluator = QueueEvaluator::new(
+        dispatch.clone(),
+        config.local_threads,
+        eval,
+        stop.clone(),
+        config.drain_timeout,
+    );
+    let Some(server) = &config.server else {
+        let summary = driver::drive(store, &evaluator, progress)?;
+        return Ok(Executed {
+            summary,
+            bound: None,
+        });
+    };
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind(server.listen))
+        .map_err(|source| ExecutionError::Listen {
+            addr: server.listen.to_string(),
+            source,
+        })?;
+    let bound = listener
+        .local_addr()
+        .map_err(|e| ExecutionError::Server(e.to_string()))?;
+    if !config.quiet {
+        eprintln!(
+            "coordinator listening on {bound}{}",
+            if server.tls.is_some() { " (TLS)" } else { "" }
+        );
+    }
+    tracing::info!(%bound, "listening");
+    progress.watch_workers(dispatch.clone());
+    let (stop_server, server_stopped) = tokio::sync::oneshot::channel::<()>();
+    let serving = runtime.spawn(service::serve(
+        dispatch.clone(),
+        listener,
+        server.token.clone(),
+        server.tls.clone(),
+        async move {
+            let _ = server_stopped.await;
+        },
+    ));
+    let summary = driver::drive(store, &evaluator, progress);
+    let _ = stop_server.send(());
+    // A graceful stop waits for open long polls (2 s); past 5 s the server is dropped.
+    match runtime.block_on(async { tokio::time::timeout(Duration::from_secs(5), serving).await }) {
+        Ok(Ok(Err(e))) => tracing::warn!(error = %e, "the server stopped with an error"),
+        Ok(_) => {}
+        Err(_) => tracing::warn!("the server did not stop within 5 s"),
+    }
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    Ok(Executed {
+        summary: summary?,
+        bound: Some(bound),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn args(extra: &[&str]) -> Result<ExecutionConfig, ExecutionError> {
+        let mut v = vec!["coevo", "run", "--preset", "smoke"];
+        v.extend_from_slice(extra);
+        let cli = crate::cli::Cli::try_parse_from(v).expect("flags parse");
+        let crate::cli::Command::Run(r) = cli.command else {
+            unreachable!()
+        };
+        ExecutionConfig::try_from(&r.execution)
+    }
+
+    #[test]
+    fn settings_are_validated_from_the_command_line() {
+        let c = args(&["--threads", "3"]).unwrap();
+        assert_eq!(c.local_threads, 3);
+        assert!(c.server.is_none());
+        let c = args(&[
+            "--listen",
+            "127.0.0.1:0",
+            "--local-threads",
+            "0",
+            "--heartbeat-interval-ms",
+            "200",
+            "--lease-timeout-ms",
+            "1000",
+        ])
+        .unwrap();
+        assert_eq!(c.local_threads, 0);
+        assert_eq!(c.dispatch.heartbeat_interval, Duration::from_millis(200));
+        let e = args(&["--listen", "127.0.0.1:0", "--lease-timeout-ms", "100"]).unwrap_err();
+        assert!(e.to_string().contains("lease_timeout_ms = 100"), "{e}");
+        let e = args(&["--listen", "0.0.0.0:0"]).unwrap_err();
+        assert!(e.to_string().contains("without a token"), "{e}");
+        assert!(args(&["--listen", "0.0.0.0:0", "--insecure"]).is_ok());
+        let e = args(&["--listen", "nowhere"]).unwrap_err();
+        assert!(e.to_string().contains("not an address"), "{e}");
+    }
+
+    #[test]
+    fn the_dispatch_table_is_split_from_the_experiment_keys() {
+        let (d, rest) = DispatchFile::split(
+            "population = 8\n[dispatch]\nlease_timeout_ms = 9000\npoison_workers = 3\n",
+        )
+        .unwrap();
+        assert_eq!(d.lease_timeout_ms, Some(9000));
+        assert_eq!(d.poison_workers, Some(3));
+        assert!(rest.unwrap().contains("population = 8"));
+        let e = DispatchFile::split("[dispatch]\nlease_timeout = 3\n").unwrap_err();
+        assert!(e.to_string().contains("lease_timeout"), "{e}");
+        let (_, rest) = DispatchFile::split("[dispatch]\ndrain_timeout_secs = 5\n").unwrap();
+        assert!(rest.is_none());
+        // Flags win over the file.
+        let cli = crate::cli::Cli::try_parse_from([
+            "coevo",
+            "run",
+            "--listen",
+            "127.0.0.1:0",
+            "--lease-timeout-ms",
+            "4000",
+        ])
+        .unwrap();
+        let crate::cli::Command::Run(mut r) = cli.command else {
+            unreachable!()
+        };
+        d.fill(&mut r.execution);
+        let c = ExecutionConfig::try_from(&r.execution).unwrap();
+        assert_eq!(c.dispatch.lease_timeout, Duration::from_millis(4000));
+        assert_eq!(c.dispatch.poison.workers, 3);
+    }
+}

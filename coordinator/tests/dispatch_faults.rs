@@ -1,0 +1,309 @@
+//! The driver, the dispatch and resume in-process, in milliseconds: synthetic results (no
+//! physics), fake workers that talk to the dispatch directly and misbehave on a fixed random
+//! schedule (lost fetch answers, duplicates, late results after their lease moved on, silences
+//! past the lease timeout, deregistration mid-job, reconnects, a stalled coordinator), and a
+//! stop in the middle of a run. Every one gives the export of the plain local run.
+
+use coevo_common::rng::{below, from_u64, uniform};
+use coevo_coordinator::dispatch::queue::PoisonRule;
+use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, DispatchError, Lease};
+use coevo_coordinator::evaluator::{QueueEvaluator, synthetic};
+use coevo_coordinator::experiment::config::{ExperimentConfig, Preset};
+use coevo_coordinator::experiment::driver;
+use coevo_coordinator::export;
+use coevo_coordinator::progress::{Progress, ProgressMode};
+use coevo_coordinator::shutdown::StopSignal;
+use coevo_coordinator::storage::Store;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+const V: (u32, u32) = (coevo_proto::PROTOCOL_VERSION, coevo_common::SCIENCE_VERSION);
+/// Every 11th job (by seed) is refused by the synthetic science, as a bad body would be.
+const FAIL_EVERY: u64 = 11;
+
+fn config() -> ExperimentConfig {
+    let mut c = Preset::Smoke.config();
+    c.population = 16;
+    c.offspring = 8;
+    c.generations = 6;
+    c.seed = 3;
+    c
+}
+
+fn new_store(dir: &std::path::Path, name: &str) -> Store {
+    let store = Store::create(&dir.join(name)).unwrap();
+    store.add_run(0, &config()).unwrap();
+    let mut other = config();
+    other.seed = 4;
+    store.add_run(1, &other).unwrap();
+    store
+}
+
+fn quiet(store: &Store) -> Progress {
+    let (total, stored) = driver::job_counts(store).unwrap();
+    Progress::new(ProgressMode::Quiet, total, stored)
+}
+
+fn exported(store: &Store) -> String {
+    let mut out = Vec::new();
+    export::individuals(store, export::Format::Csv, &mut out).unwrap();
+    String::from_utf8(out).unwrap()
+}
+
+fn fast() -> DispatchConfig {
+    DispatchConfig {
+        heartbeat_interval: Duration::from_millis(10),
+        lease_timeout: Duration::from_millis(60),
+        poison: PoisonRule {
+            workers: 2,
+            failures: 3,
+        },
+    }
+}
+
+/// The reference: two local threads, no faults.
+fn local_reference(dir: &std::path::Path) -> (String, driver::DriveSummary) {
+    let store = new_store(dir, "local.sqlite");
+    let evaluator = QueueEvaluator::new(
+        Dispatch::new(DispatchConfig::default(), 0, 2),
+        2,
+        synthetic(FAIL_EVERY),
+        StopSignal::new(),
+        Duration::from_secs(5),
+    );
+    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    (exported(&store), summary)
+}
+
+/// A fake worker that misbehaves on a schedule drawn from `seed`, until `done`.
+fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late: Arc<AtomicU64>) {
+    let eval = synthetic(FAIL_EVERY);
+    let mut rng = from_u64(seed);
+    let mut previous: Option<String> = None;
+    let interval = dispatch.config().heartbeat_interval;
+    let timeout = dispatch.config().lease_timeout;
+    while !done.load(Ordering::SeqCst) {
+        let (id, _) = dispatch
+            .register(&format!("fake-{seed}"), 2, V, previous.as_deref())
+            .unwrap();
+        previous = Some(id.clone());
+        let mut held: Vec<Lease> = Vec::new();
+        let mut forgotten: Vec<Lease> = Vec::new();
+        let mut last_beat = Instant::now();
+        loop {
+            if done.load(Ordering::SeqCst) {
+                return;
+            }
+            if last_beat.elapsed() >= interval {
+                last_beat = Instant::now();
+                let ids: Vec<u64> = held.iter().map(|l| l.id).collect();
+                if let Err(DispatchError::UnknownWorker(_)) = dispatch.heartbeat(&id, false, &ids) {
+                    break; // Forgotten: register again.
+                }
+            }
+            if held.len() < 2 {
+                match dispatch.lease(&id, 1) {
+                    Ok(mut l) => held.append(&mut l),
+                    Err(_) => break,
+                }
+            }
+            let Some(l) = held.pop() else {
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            };
+            let roll = uniform(&mut rng);
+            if roll < 0.10 {
+                // The fetch answer was "lost": the job is never listed nor reported.
+                forgotten.push(l);
+                continue;
+            }
+            if roll < 0.14 {
+                // Silent past the lease timeout (a partition), then the late result.
+                std::thread::sleep(timeout * 2);
+                late.fetch_add(1, Ordering::SeqCst);
+            }
+            let outcome = eval(&l.job);
+            let _ = match outcome {
+                Ok(evaluated) => {
+                    let twice = uniform(&mut rng) < 0.15;
+                    let r = dispatch.report_result(&id, l.id, evaluated.clone());
+                    if twice {
+                        let _ = dispatch.report_result(&id, l.id, evaluated);
+                    }
+                    r
+                }
+                Err(failure) => dispatch.report_failure(&id, l.id, l.attempt, failure),
+            };
+            if below(&mut rng, 40) == 0 {
+                // Leaves mid-batch with a job in hand, comes back as a new registration.
+                let _ = dispatch.deregister(&id);
+                previous = None;
+                break;
+            }
+            // A result for a job forgotten long ago, delivered after all.
+            if below(&mut rng, 5) == 0
+                && let Some(f) = forgotten.pop()
+                && let Ok(evaluated) = eval(&f.job)
+            {
+                let _ = dispatch.report_result(&id, f.id, evaluated);
+            }
+        }
+    }
+}
+
+#[test]
+fn faulty_workers_and_a_stalled_coordinator_give_the_local_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (reference, local) = local_reference(dir.path());
+    assert!(local.failed > 0, "the synthetic science refuses some jobs");
+    assert_eq!(reference.lines().count() as u64, local.evaluated + 1);
+
+    let store = new_store(dir.path(), "faulty.sqlite");
+    let dispatch = Dispatch::new(fast(), 1, 0);
+    let done = Arc::new(AtomicBool::new(false));
+    let late = Arc::new(AtomicU64::new(0));
+    let mut threads = Vec::new();
+    for seed in 1..=3 {
+        let (d, done, late) = (dispatch.clone(), done.clone(), late.clone());
+        threads.push(std::thread::spawn(move || {
+            faulty_worker(d, seed, done, late)
+        }));
+    }
+    let reaper = {
+        let (d, done) = (dispatch.clone(), done.clone());
+        std::thread::spawn(move || {
+            let mut ticks = 0u64;
+            while !done.load(Ordering::SeqCst) {
+                ticks += 1;
+                // Once in a while the coordinator "was paused" for a second.
+                let lag = if ticks % 100 == 20 {
+                    Duration::from_secs(2)
+                } else {
+                    Duration::ZERO
+                };
+                d.reap(Instant::now(), lag);
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        })
+    };
+    let evaluator = QueueEvaluator::new(
+        dispatch.clone(),
+        0,
+        synthetic(FAIL_EVERY),
+        StopSignal::new(),
+        Duration::from_secs(5),
+    );
+    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    done.store(true, Ordering::SeqCst);
+    for t in threads {
+        t.join().unwrap();
+    }
+    reaper.join().unwrap();
+    let status = dispatch.status();
+    assert_eq!(exported(&store), reference, "faults changed the results");
+    assert_eq!(
+        summary.failed, local.failed,
+        "only the science's refusals fail"
+    );
+    assert_eq!(status.mismatches, 0);
+    // The faults happened.
+    assert!(status.lost_leases.1 > 0, "{status:?}");
+    assert!(late.load(Ordering::SeqCst) > 0);
+    assert!(status.stalls > 0);
+}
+
+#[test]
+fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (reference, _) = local_reference(dir.path());
+    let store = new_store(dir.path(), "stopped.sqlite");
+    let stop = StopSignal::new();
+    let dispatch = Dispatch::new(DispatchConfig::default(), 0, 2);
+    let evaluator = QueueEvaluator::new(
+        dispatch.clone(),
+        2,
+        // Slow enough that the stop lands mid-generation.
+        {
+            let eval = synthetic(FAIL_EVERY);
+            Arc::new(move |job: &coevo_common::evaluate::Job| {
+                std::thread::sleep(Duration::from_millis(3));
+                eval(job)
+            })
+        },
+        stop.clone(),
+        Duration::from_secs(5),
+    );
+    let stopper = {
+        let stop = stop.clone();
+        let path = dir.path().join("stopped.sqlite");
+        std::thread::spawn(move || {
+            let reader = Store::open(&path).unwrap();
+            while driver::job_counts(&reader).unwrap().1 < 30 {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            stop.stop();
+        })
+    };
+    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    stopper.join().unwrap();
+    assert!(summary.interrupted, "the stop ended the drive early");
+    let (total, stored) = driver::job_counts(&store).unwrap();
+    assert!(stored >= 30 && stored < total, "{stored} of {total}");
+    drop(evaluator);
+    // Resume.
+    let evaluator = QueueEvaluator::new(
+        Dispatch::new(DispatchConfig::default(), 0, 1),
+        1,
+        synthetic(FAIL_EVERY),
+        StopSignal::new(),
+        Duration::from_secs(5),
+    );
+    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    assert!(!summary.interrupted);
+    assert_eq!(summary.evaluated, total - stored);
+    assert_eq!(exported(&store), reference);
+}
+
+#[test]
+fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_runs() {
+    use coevo_coordinator::execution::{self, ExecutionConfig, ServerConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (reference, _) = local_reference(dir.path());
+    let store = new_store(dir.path(), "executed.sqlite");
+    let mut settings = ExecutionConfig::local(1);
+    settings.server = Some(ServerConfig {
+        listen: "127.0.0.1:0".parse().unwrap(),
+        token: Some("t".into()),
+        tls: None,
+    });
+    let path = dir.path().join("executed.sqlite");
+    // The shutdown future: resolves once 20 individuals are stored.
+    let shutdown = async move {
+        let reader = Store::open(&path).unwrap();
+        while driver::job_counts(&reader).unwrap().1 < 20 {
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+    };
+    let slow = {
+        let eval = synthetic(FAIL_EVERY);
+        Arc::new(move |job: &coevo_common::evaluate::Job| {
+            std::thread::sleep(Duration::from_millis(2));
+            eval(job)
+        })
+    };
+    let executed = execution::run(&settings, &store, &mut quiet(&store), slow, shutdown).unwrap();
+    assert!(executed.summary.interrupted);
+    assert!(executed.bound.is_some_and(|a| a.port() != 0));
+    // Resumed by a plain local execution: the uninterrupted results.
+    let executed = execution::run(
+        &ExecutionConfig::local(2),
+        &store,
+        &mut quiet(&store),
+        synthetic(FAIL_EVERY),
+        std::future::pending(),
+    )
+    .unwrap();
+    assert!(!executed.summary.interrupted);
+    assert_eq!(exported(&store), reference);
+}

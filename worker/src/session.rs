@@ -1,0 +1,328 @@
+//! The session with the coordinator: one registration shared by every slot, made on demand
+//! and made again (continuing the old registration where the coordinator still knows it) when
+//! the coordinator forgot this worker. Connecting retries with backoff and says so at warn
+//! level (the URL, TLS or not, the error); a plain-http dial to a TLS coordinator is found out
+//! and refused with that reason. Refusals that retrying cannot cure (token, versions, TLS
+//! mismatch) are fatal and stop the worker. The heartbeat loop lives here too: it lists the
+//! jobs the worker holds, so the coordinator renews exactly those leases.
+
+use crate::{WorkerConfig, WorkerError};
+use coevo_proto::v1::coordinator_client::CoordinatorClient;
+use coevo_proto::v1::{HeartbeatRequest, RegisterRequest, WorkerState};
+use coevo_proto::{MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
+use std::collections::BTreeSet;
+use std::sync::Mutex;
+use std::time::Duration;
+use tokio::sync::watch;
+use tonic::metadata::MetadataValue;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Request, Status};
+
+/// Adds the token to every request.
+#[derive(Clone)]
+pub struct Token(Option<MetadataValue<tonic::metadata::Ascii>>);
+
+impl Token {
+    /// The header for `token`.
+    pub fn new(token: Option<&str>) -> Result<Token, WorkerError> {
+        Ok(Token(
+            token
+                .map(|t| format!("Bearer {t}").parse())
+                .transpose()
+                .map_err(|_| WorkerError::Unauthenticated("the token is not valid ASCII".into()))?,
+        ))
+    }
+}
+
+impl tonic::service::Interceptor for Token {
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
+        if let Some(t) = &self.0 {
+            req.metadata_mut().insert("authorization", t.clone());
+        }
+        Ok(req)
+    }
+}
+
+/// A client of the coordinator.
+pub type Client = CoordinatorClient<InterceptedService<Channel, Token>>;
+
+/// A status that retrying cannot cure, as the worker's error.
+pub fn fatal(status: &Status) -> Option<WorkerError> {
+    match status.code() {
+        Code::Unauthenticated => Some(WorkerError::Unauthenticated(status.message().to_string())),
+        Code::FailedPrecondition => Some(WorkerError::Refused(status.message().to_string())),
+        _ => None,
+    }
+}
+
+/// One registration.
+#[derive(Clone)]
+pub struct Registration {
+    /// The client (its channel reconnects by itself).
+    pub client: Client,
+    /// This worker's id at the coordinator.
+    pub worker_id: String,
+    /// How often to heartbeat.
+    pub heartbeat: Duration,
+    /// Which registration of this process this is (1 first).
+    pub generation: u64,
+}
+
+/// The worker's session.
+pub struct Session {
+    config: WorkerConfig,
+    endpoint: Endpoint,
+    token: Token,
+    current: tokio::sync::Mutex<Option<Registration>>,
+    generation: std::sync::atomic::AtomicU64,
+    previous_id: Mutex<String>,
+    /// The jobs this worker holds (running, or with a result not yet delivered).
+    pub running: Mutex<BTreeSet<u64>>,
+    fatal: watch::Sender<Option<WorkerError>>,
+    health: crate::health::Health,
+}
+
+impl Session {
+    /// A session for `config` (nothing is dialled yet).
+    pub fn new(
+        config: WorkerConfig,
+        health: crate::health::Health,
+    ) -> Result<Session, WorkerError> {
+        let url = config.coordinator.clone();
+        let mut endpoint = Endpoint::from_shared(url.clone())
+            .map_err(|_| WorkerError::Address(url.clone()))?
+            .connect_timeout(Duration::from_secs(3))
+            // A connection whose peer vanished (a partition, a dead host) is noticed within
+            // seconds, and no call waits forever (the long poll asks for 2 s).
+            .http2_keep_alive_interval(Duration::from_secs(2))
+            .keep_alive_timeout(Duration::from_secs(4))
+            .keep_alive_while_idle(true)
+            .timeout(Duration::from_secs(20));
+        if url.starts_with("https://") {
+            let mut tls = tonic::transport::ClientTlsConfig::new();
+            if let Some(ca) = &config.tls_ca {
+                tls = tls.ca_certificate(tonic::transport::Certificate::from_pem(ca));
+            }
+            endpoint = endpoint
+                .tls_config(tls)
+                .map_err(|e| WorkerError::Address(format!("{url}: {e}")))?;
+        } else if !url.starts_with("http://") {
+            return Err(WorkerError::Address(format!(
+                "{url} (the coordinator's URL starts with http:// or https://)"
+            )));
+        }
+        let token = Token::new(config.token.as_deref())?;
+        Ok(Session {
+            config,
+            endpoint,
+            token,
+            current: tokio::sync::Mutex::new(None),
+            generation: std::sync::atomic::AtomicU64::new(0),
+            previous_id: Mutex::new(String::new()),
+            running: Mutex::new(BTreeSet::new()),
+            fatal: watch::channel(None).0,
+            health,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorkerConfig {
+        &self.config
+    }
+
+    /// Stops the worker with a fatal error.
+    pub fn set_fatal(&self, e: &WorkerError) {
+        let _ = self.fatal.send(Some(e.clone()));
+    }
+
+    /// Resolves with the first fatal error.
+    pub async fn fatal_error(&self) -> WorkerError {
+        let mut rx = self.fatal.subscribe();
+        loop {
+            if let Some(e) = rx.borrow_and_update().clone() {
+                return e;
+            }
+            if rx.changed().await.is_err() {
+                std::future::pending::<()>().await;
+            }
+        }
+    }
+
+    /// The jobs held now.
+    pub fn running_jobs(&self) -> Vec<u64> {
+        self.running
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .iter()
+            .copied()
+            .collect()
+    }
+
+    /// Registration `generation` is no longer valid (the coordinator forgot this worker).
+    pub async fn invalidate(&self, generation: u64) {
+        let mut g = self.current.lock().await;
+        if g.as_ref().is_some_and(|r| r.generation == generation) {
+            *g = None;
+            self.health.set_serving(false).await;
+        }
+    }
+
+    /// The current registration, connecting and registering (with backoff, for as long as it
+    /// takes) when there is none. Errs only for a fatal refusal.
+    pub async fn current(&self) -> Result<Registration, WorkerError> {
+        let mut g = self.current.lock().await;
+        if let Some(r) = g.as_ref() {
+            return Ok(r.clone());
+        }
+        let mut backoff = Duration::from_millis(100);
+        let mut failures = 0u32;
+        let mut since_warn = tokio::time::Instant::now();
+        loop {
+            match self.register().await {
+                Ok(r) => {
+                    if failures > 0 {
+                        tracing::warn!(coordinator = %self.config.coordinator, worker_id = %r.worker_id, "reached the coordinator again");
+                    }
+                    *g = Some(r.clone());
+                    self.health.set_serving(true).await;
+                    return Ok(r);
+                }
+                Err(Err(fatal)) => {
+                    self.set_fatal(&fatal);
+                    return Err(fatal);
+                }
+                Err(Ok(why)) => {
+                    failures += 1;
+                    if failures == 1 || since_warn.elapsed() >= Duration::from_secs(30) {
+                        since_warn = tokio::time::Instant::now();
+                        tracing::warn!(
+                            coordinator = %self.config.coordinator,
+                            tls = self.config.coordinator.starts_with("https://"),
+                            attempts = failures,
+                            error = %why,
+                            "cannot reach the coordinator; retrying"
+                        );
+                    }
+                    if failures == 3
+                        && self.config.coordinator.starts_with("http://")
+                        && crate::tls_probe::speaks_tls(&self.config.coordinator).await
+                    {
+                        let e = WorkerError::TlsMismatch(self.config.coordinator.clone());
+                        self.set_fatal(&e);
+                        return Err(e);
+                    }
+                    tokio::time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(Duration::from_secs(3));
+                }
+            }
+        }
+    }
+
+    /// One connect and register: Ok, or Err(Ok(reason)) to retry, or Err(Err(fatal)).
+    async fn register(&self) -> Result<Registration, Result<String, WorkerError>> {
+        let channel = self
+            .endpoint
+            .connect()
+            .await
+            .map_err(|e| Ok(error_chain(&e)))?;
+        let mut client = CoordinatorClient::with_interceptor(channel, self.token.clone())
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES);
+        let previous = self
+            .previous_id
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        let reg = client
+            .register(RegisterRequest {
+                worker_name: self.config.name.clone(),
+                slots: self.config.threads as u32,
+                protocol_version: PROTOCOL_VERSION,
+                science_version: coevo_common::SCIENCE_VERSION,
+                previous_worker_id: previous.clone(),
+            })
+            .await
+            .map_err(|s| match fatal(&s) {
+                Some(f) => Err(f),
+                None => Ok(s.to_string()),
+            })?
+            .into_inner();
+        let generation = self
+            .generation
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+            + 1;
+        if reg.worker_id == previous {
+            tracing::info!(worker_id = %reg.worker_id, "registration continued");
+        } else {
+            tracing::info!(worker_id = %reg.worker_id, "registered");
+        }
+        *self.previous_id.lock().unwrap_or_else(|p| p.into_inner()) = reg.worker_id.clone();
+        Ok(Registration {
+            client,
+            worker_id: reg.worker_id,
+            heartbeat: Duration::from_millis(u64::from(reg.heartbeat_interval_ms.max(50))),
+            generation,
+        })
+    }
+
+    /// Heartbeats until dropped: the jobs held, and whether the worker drains.
+    pub async fn heartbeat_loop(&self, mut draining: watch::Receiver<bool>) {
+        loop {
+            let Ok(mut r) = self.current().await else {
+                return;
+            };
+            let state = if *draining.borrow() {
+                WorkerState::Draining
+            } else {
+                WorkerState::Active
+            };
+            let running = self.running_jobs();
+            let sent = r
+                .client
+                .heartbeat(HeartbeatRequest {
+                    worker_id: r.worker_id.clone(),
+                    state: state as i32,
+                    running: running.len() as u32,
+                    running_jobs: running,
+                })
+                .await;
+            match sent {
+                Ok(_) => {}
+                Err(s) if s.code() == Code::NotFound => {
+                    tracing::warn!(worker_id = %r.worker_id, "the coordinator forgot this worker (restarted, or it thought us lost): registering again");
+                    self.invalidate(r.generation).await;
+                    continue;
+                }
+                Err(s) => {
+                    if let Some(f) = fatal(&s) {
+                        self.set_fatal(&f);
+                        return;
+                    }
+                    tracing::debug!(status = %s, "a heartbeat failed");
+                }
+            }
+            // A drain is told at once (the coordinator then leases this worker nothing more).
+            tokio::select! {
+                () = tokio::time::sleep(r.heartbeat) => {}
+                changed = draining.changed() => {
+                    if changed.is_err() {
+                        tokio::time::sleep(r.heartbeat).await;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// An error with its causes, on one line.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
