@@ -137,7 +137,7 @@ exited "$(coordinator)" && fail "the study finished before the restart step; rai
 regs=$(count "$w3" " registered")
 # SIGTERM first: the coordinator stops leasing, stores what is in flight and exits 0.
 docker restart -t 30 "$(coordinator)" >/dev/null
-has "$(coordinator)" "continue with: coevo run --resume" || fail "the coordinator did not stop cleanly on SIGTERM"
+has "$(coordinator)" "continue with: coevo study --resume" || fail "the coordinator did not stop cleanly on SIGTERM"
 ok "the coordinator stopped cleanly on SIGTERM (as PID 1) and said how to resume"
 wait_for 120 "the new worker to register with the restarted coordinator" sh -c "[ \$(docker logs $w3 2>&1 | grep -c ' registered') -gt $regs ]"
 ok "the workers reconnected"

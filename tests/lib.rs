@@ -201,7 +201,7 @@ pub fn start_worker_at(dir: &Path, name: &str, url: &str, token: &Path, threads:
             "--name",
             name,
         ])
-        .env("RUST_LOG", "warn")
+        .env("RUST_LOG", "warn,coevo_worker=info") // warnings, and each result reported with its slot
         .stdout(Stdio::null())
         .stderr(log_file(dir, name))
         .spawn()

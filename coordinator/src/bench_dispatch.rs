@@ -88,7 +88,6 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
                         slots: 1,
                         protocol_version: coevo_proto::PROTOCOL_VERSION,
                         science_version: coevo_common::SCIENCE_VERSION,
-                        previous_worker_id: String::new(),
                     })
                     .await?
                     .into_inner()

@@ -1,6 +1,6 @@
 //! The command line: every command, flag and help text of `coevo`.
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use coevo_common::scene::CollisionShapes;
@@ -211,9 +211,9 @@ pub enum ExportCommand {
         /// The database.
         #[arg(long)]
         db: PathBuf,
-        /// Output format.
-        #[arg(long, value_enum, default_value_t = FormatArg::Csv)]
-        format: FormatArg,
+        /// Output format: csv or jsonl.
+        #[arg(long, default_value = "csv", value_parser = named::<crate::export::Format>)]
+        format: crate::export::Format,
     },
     /// One row per member of each completed generation's population (CSV: run, generation,
     /// rank, id), the survivors the analysis averages over.
@@ -222,15 +222,6 @@ pub enum ExportCommand {
         #[arg(long)]
         db: PathBuf,
     },
-}
-
-/// An export format.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum FormatArg {
-    /// CSV with a header.
-    Csv,
-    /// JSON lines.
-    Jsonl,
 }
 
 /// `coevo eval`

@@ -7,9 +7,11 @@
 //! the dispatch and resume, [`synthetic`] results that cost microseconds.
 //!
 //! A finished job carries the CPU time it took where it ran ([`Evaluated`]), for the report's
-//! compute table (bookkeeping, not science: it never enters a result or the export). The
-//! evaluator never waits without a bound: it wakes every 200 ms to check for a stop, and on a
-//! stop it stops leasing and waits at most the drain timeout for the jobs in flight.
+//! compute table (bookkeeping, not science: it never enters a result or the export). While a
+//! batch runs the evaluator wakes every 200 ms to check for a stop; on a stop it stops leasing
+//! and waits at most the drain timeout for the jobs in flight. Every job of a batch is
+//! always somewhere (see [`crate::dispatch::queue`]): queued, leased under a lease that
+//! expires unless renewed, done or failed, so a batch ends once its jobs are done.
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER};
 use crate::shutdown::StopSignal;
@@ -94,6 +96,8 @@ pub enum BatchEnd {
     /// A stop was asked for: the jobs in flight were waited for (up to the drain timeout);
     /// `abandoned` were still running, and the batch's other jobs were never started.
     Stopped {
+        /// Outcomes delivered after the stop (the jobs in flight that the drain waited for).
+        drained: usize,
         /// Jobs still running when the drain ended.
         abandoned: usize,
     },
@@ -172,7 +176,7 @@ impl Drop for QueueEvaluator {
 fn local_thread(dispatch: &Dispatch, eval: &(dyn Fn(&Job) -> JobOutcome + Send + Sync)) {
     while let Some(leased) = dispatch.lease_local(Duration::from_millis(500)) {
         for l in leased {
-            let outcome = eval(&l.job);
+            let outcome = eval(&l.job).and_then(as_on_the_wire);
             let reported = match outcome {
                 Ok(evaluated) => dispatch.report_result(LOCAL_WORKER, l.id, evaluated),
                 Err(failure) => dispatch.report_failure(LOCAL_WORKER, l.id, l.attempt, failure),
@@ -185,14 +189,35 @@ fn local_thread(dispatch: &Dispatch, eval: &(dyn Fn(&Job) -> JobOutcome + Send +
     }
 }
 
+/// A local result exactly as it would arrive from a worker: through its wire form and the
+/// same validation, so where a job ran can never change what is stored.
+fn as_on_the_wire(e: Evaluated) -> JobOutcome {
+    let bytes = coevo_proto::convert::encode_result(&e.result);
+    match coevo_proto::convert::decode_result(coevo_proto::RESULT_FORMAT, &bytes) {
+        Ok(result) => Ok(Evaluated {
+            result,
+            cpu_seconds: e.cpu_seconds,
+        }),
+        Err(err) => Err(JobFailure::new(FailureKind::InvalidResult, err.to_string())),
+    }
+}
+
 impl Evaluator for QueueEvaluator {
     fn evaluate<E>(
         &self,
         jobs: &[BatchJob],
         on_result: &mut dyn FnMut(usize, JobOutcome) -> Result<(), E>,
     ) -> Result<BatchEnd, E> {
+        if self.stop.is_stopped() {
+            // Stopped between batches: nothing of this one is handed out.
+            return Ok(BatchEnd::Stopped {
+                drained: 0,
+                abandoned: 0,
+            });
+        }
         let results = self.dispatch.submit(jobs);
         let mut received = 0;
+        let mut at_stop = 0;
         let mut drain_until: Option<Instant> = None;
         let mut deliver = |i, outcome, received: &mut usize| -> Result<(), E> {
             *received += 1;
@@ -208,6 +233,7 @@ impl Evaluator for QueueEvaluator {
                     "stopping: no new jobs; waiting for the jobs in flight"
                 );
                 drain_until = Some(Instant::now() + self.drain_timeout);
+                at_stop = received;
             }
             if let Some(until) = drain_until {
                 let running = self.dispatch.status().jobs.running;
@@ -221,13 +247,22 @@ impl Evaluator for QueueEvaluator {
                     if received == jobs.len() {
                         return Ok(BatchEnd::Complete);
                     }
-                    return Ok(BatchEnd::Stopped { abandoned });
+                    return Ok(BatchEnd::Stopped {
+                        drained: received - at_stop,
+                        abandoned,
+                    });
                 }
             }
             match results.recv_timeout(Duration::from_millis(200)) {
                 Ok((i, outcome)) => deliver(i, outcome, &mut received)?,
                 Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => break,
+                Err(RecvTimeoutError::Disconnected) => {
+                    // Only a cancel drops the sender: the batch is not complete.
+                    return Ok(BatchEnd::Stopped {
+                        drained: received - at_stop,
+                        abandoned: 0,
+                    });
+                }
             }
         }
         Ok(BatchEnd::Complete)

@@ -188,10 +188,22 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
                     })
                 };
                 let tls = match (&a.tls_cert, &a.tls_key) {
-                    (Some(cert), Some(key)) => Some(TlsIdentity {
-                        cert_pem: read(cert)?,
-                        key_pem: read(key)?,
-                    }),
+                    (Some(cert), Some(key)) => {
+                        let id = TlsIdentity {
+                            cert_pem: read(cert)?,
+                            key_pem: read(key)?,
+                        };
+                        // Parsed now, so a bad certificate or key is an error before anything
+                        // is served or stored.
+                        service::check_tls(&id).map_err(|e| {
+                            ExecutionError::Setting(format!(
+                                "--tls-cert {} / --tls-key {}: {e}",
+                                cert.display(),
+                                key.display()
+                            ))
+                        })?;
+                        Some(id)
+                    }
                     _ => None,
                 };
                 Some(ServerConfig { listen, token, tls })
@@ -268,21 +280,23 @@ pub fn run(
         .enable_all()
         .build()
         .map_err(|e| ExecutionError::Server(e.to_string()))?;
-    let stop = StopSignal::new();
-    {
-        let stop = stop.clone();
-        runtime.spawn(async move {
-            shutdown.await;
-            tracing::warn!("stop requested");
-            stop.stop();
-        });
-    }
-    // Worker ids of successive coordinator processes differ (a reconnecting worker's old id
-    // is never mistaken for someone else's).
+    // Worker ids of successive coordinator processes differ (an old id is never mistaken for
+    // someone else's).
     let epoch = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(1, |d| d.as_millis() as u64 & 0xFF_FFFF);
     let dispatch = Dispatch::new(config.dispatch.clone(), epoch, config.local_threads as u32);
+    let stop = StopSignal::new();
+    {
+        let (stop, dispatch) = (stop.clone(), dispatch.clone());
+        runtime.spawn(async move {
+            shutdown.await;
+            tracing::warn!("stop requested: no new leases");
+            // At once, not when the driver next looks: nothing more is handed out.
+            dispatch.stop_leasing();
+            stop.stop();
+        });
+    }
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         config.local_threads,
@@ -315,26 +329,50 @@ pub fn run(
     tracing::info!(%bound, "listening");
     progress.watch_workers(dispatch.clone());
     let (stop_server, server_stopped) = tokio::sync::oneshot::channel::<()>();
-    let serving = runtime.spawn(service::serve(
-        dispatch.clone(),
-        listener,
-        server.token.clone(),
-        server.tls.clone(),
-        async move {
-            let _ = server_stopped.await;
-        },
-    ));
+    // A server that ends before the drive (it cannot, short of an error) stops the drive
+    // with its reason instead of leaving it waiting for workers that cannot connect.
+    let server_error = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
+    let serving = {
+        let (dispatch, stop, server_error) = (dispatch.clone(), stop.clone(), server_error.clone());
+        let (token, tls) = (server.token.clone(), server.tls.clone());
+        runtime.spawn(async move {
+            let served = service::serve(dispatch.clone(), listener, token, tls, async move {
+                let _ = server_stopped.await;
+            })
+            .await;
+            if !stop.is_stopped() {
+                let why = match served {
+                    Err(e) => e.to_string(),
+                    Ok(()) => "it stopped".to_string(),
+                };
+                tracing::error!(error = %why, "the server failed: stopping the experiment");
+                *server_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
+                dispatch.stop_leasing();
+                stop.stop();
+            }
+        })
+    };
     let summary = driver::drive(store, &evaluator, progress);
+    stop.stop();
     let _ = stop_server.send(());
     // A graceful stop waits for open long polls (2 s); past 5 s the server is dropped.
-    match runtime.block_on(async { tokio::time::timeout(Duration::from_secs(5), serving).await }) {
-        Ok(Ok(Err(e))) => tracing::warn!(error = %e, "the server stopped with an error"),
-        Ok(_) => {}
-        Err(_) => tracing::warn!("the server did not stop within 5 s"),
+    if runtime
+        .block_on(async { tokio::time::timeout(Duration::from_secs(5), serving).await })
+        .is_err()
+    {
+        tracing::warn!("the server did not stop within 5 s");
     }
     runtime.shutdown_timeout(Duration::from_secs(1));
+    let summary = summary?;
+    if let Some(why) = server_error
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .take()
+    {
+        return Err(ExecutionError::Server(why));
+    }
     Ok(Executed {
-        summary: summary?,
+        summary,
         bound: Some(bound),
     })
 }

@@ -15,6 +15,8 @@ pub enum Format {
     Jsonl,
 }
 
+coevo_common::named_enum!(Format, "export format", { Csv => "csv", Jsonl => "jsonl" });
+
 const COLUMNS: [&str; 15] = [
     "run",
     "query",

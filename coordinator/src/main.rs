@@ -2,9 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coevo_coordinator::cli::{
-    BodyCommand, Cli, Command, ConfigArgs, ExecutionArgs, ExportCommand, FormatArg,
-};
+use coevo_coordinator::cli::{BodyCommand, Cli, Command, ConfigArgs, ExecutionArgs, ExportCommand};
 use coevo_coordinator::evaluator;
 use coevo_coordinator::execution::{self, DispatchFile, ExecutionConfig};
 use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig};
@@ -88,7 +86,7 @@ fn run(cli: Cli) -> Result<()> {
                     c.body = b;
                 }
             };
-            experiment_command(&args.config, &args.execution, &args.db, |base| {
+            experiment_command("run", &args.config, &args.execution, &args.db, |base| {
                 let mut c = base;
                 overrides(&mut c);
                 c.validate()?;
@@ -97,17 +95,13 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Study(args) => {
             let runs = args.runs;
-            experiment_command(&args.config, &args.execution, &args.db, |base| {
+            experiment_command("study", &args.config, &args.execution, &args.db, |base| {
                 let seed = base.seed;
                 Ok(study_plan(&base, runs, seed))
             })
         }
         Command::Export(ExportCommand::Individuals { db, format }) => {
             let store = Store::open(&db)?;
-            let format = match format {
-                FormatArg::Csv => export::Format::Csv,
-                FormatArg::Jsonl => export::Format::Jsonl,
-            };
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             export::individuals(&store, format, &mut out)?;
             Ok(())
@@ -181,6 +175,7 @@ fn run(cli: Cli) -> Result<()> {
 
 /// Sets up the experiment, runs it until done or the first SIGTERM/SIGINT, says how it ended.
 fn experiment_command(
+    command: &str,
     config: &ConfigArgs,
     execution: &ExecutionArgs,
     db: &Path,
@@ -221,13 +216,13 @@ fn experiment_command(
     let summary = &executed.summary;
     drop(store);
     if summary.interrupted {
-        let mut resume = format!("coevo run --resume --db {}", db.display());
+        let mut resume = format!("coevo {command} --resume --db {}", db.display());
         if let Some(listen) = &execution.listen {
             resume.push_str(&format!(" --listen {listen}"));
         }
         eprintln!(
-            "stopped: {} individuals stored by this session ({} failed), the database is closed and consistent; continue with: {resume} (plus your other flags)",
-            summary.evaluated, summary.failed
+            "stopped: {} individuals stored by this session ({} failed; {} of them in flight at the stop, {} abandoned past the drain timeout), the database is closed and consistent; continue with: {resume} (plus your other flags)",
+            summary.evaluated, summary.failed, summary.drained, summary.abandoned
         );
         return Ok(());
     }
@@ -327,6 +322,8 @@ fn main() {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // Colours only on a terminal: log files, containers and batch systems get plain text.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),

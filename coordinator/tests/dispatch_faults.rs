@@ -40,6 +40,16 @@ fn new_store(dir: &std::path::Path, name: &str) -> Store {
     store
 }
 
+/// Runs `f`, failing the test (instead of hanging CI) if it takes longer than `seconds`.
+fn within<T: Send + 'static>(seconds: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(Duration::from_secs(seconds))
+        .unwrap_or_else(|_| panic!("did not finish within {seconds} s (a job was lost?)"))
+}
+
 fn quiet(store: &Store) -> Progress {
     let (total, stored) = driver::job_counts(store).unwrap();
     Progress::new(ProgressMode::Quiet, total, stored)
@@ -80,14 +90,10 @@ fn local_reference(dir: &std::path::Path) -> (String, driver::DriveSummary) {
 fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late: Arc<AtomicU64>) {
     let eval = synthetic(FAIL_EVERY);
     let mut rng = from_u64(seed);
-    let mut previous: Option<String> = None;
     let interval = dispatch.config().heartbeat_interval;
     let timeout = dispatch.config().lease_timeout;
     while !done.load(Ordering::SeqCst) {
-        let (id, _) = dispatch
-            .register(&format!("fake-{seed}"), 2, V, previous.as_deref())
-            .unwrap();
-        previous = Some(id.clone());
+        let id = dispatch.register(&format!("fake-{seed}"), 2, V).unwrap();
         let mut held: Vec<Lease> = Vec::new();
         let mut forgotten: Vec<Lease> = Vec::new();
         let mut last_beat = Instant::now();
@@ -138,7 +144,6 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
             if below(&mut rng, 40) == 0 {
                 // Leaves mid-batch with a job in hand, comes back as a new registration.
                 let _ = dispatch.deregister(&id);
-                previous = None;
                 break;
             }
             // A result for a job forgotten long ago, delivered after all.
@@ -194,7 +199,10 @@ fn faulty_workers_and_a_stalled_coordinator_give_the_local_results() {
         StopSignal::new(),
         Duration::from_secs(5),
     );
-    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    let (summary, store) = within(120, move || {
+        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+        (summary, store)
+    });
     done.store(true, Ordering::SeqCst);
     for t in threads {
         t.join().unwrap();
@@ -239,17 +247,25 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
         let path = dir.path().join("stopped.sqlite");
         std::thread::spawn(move || {
             let reader = Store::open(&path).unwrap();
-            while driver::job_counts(&reader).unwrap().1 < 30 {
-                std::thread::sleep(Duration::from_millis(2));
+            // Mid-way through the first generation (32 jobs).
+            while driver::job_counts(&reader).unwrap().1 < 10 {
+                std::thread::sleep(Duration::from_millis(1));
             }
             stop.stop();
         })
     };
-    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    let (summary, store, evaluator) = within(120, move || {
+        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+        (summary, store, evaluator)
+    });
     stopper.join().unwrap();
     assert!(summary.interrupted, "the stop ended the drive early");
+    // The drain waited for the jobs in flight (two threads were busy at the stop) and stored
+    // them; nothing was abandoned.
+    assert!(summary.drained > 0, "{summary:?}");
+    assert_eq!(summary.abandoned, 0);
     let (total, stored) = driver::job_counts(&store).unwrap();
-    assert!(stored >= 30 && stored < total, "{stored} of {total}");
+    assert!(stored >= 10 && stored < total, "{stored} of {total}");
     drop(evaluator);
     // Resume.
     let evaluator = QueueEvaluator::new(
@@ -259,7 +275,10 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
         StopSignal::new(),
         Duration::from_secs(5),
     );
-    let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+    let (summary, store) = within(120, move || {
+        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+        (summary, store)
+    });
     assert!(!summary.interrupted);
     assert_eq!(summary.evaluated, total - stored);
     assert_eq!(exported(&store), reference);
@@ -272,17 +291,85 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
     let (reference, _) = local_reference(dir.path());
     let store = new_store(dir.path(), "executed.sqlite");
     let mut settings = ExecutionConfig::local(1);
+    // A free port, known before the run starts (the client below dials it).
+    let reserved = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = reserved.local_addr().unwrap();
+    drop(reserved);
     settings.server = Some(ServerConfig {
-        listen: "127.0.0.1:0".parse().unwrap(),
+        listen: addr,
         token: Some("t".into()),
         tls: None,
     });
     let path = dir.path().join("executed.sqlite");
-    // The shutdown future: resolves once 20 individuals are stored.
-    let shutdown = async move {
-        let reader = Store::open(&path).unwrap();
-        while driver::job_counts(&reader).unwrap().1 < 20 {
-            tokio::time::sleep(Duration::from_millis(2)).await;
+    // The shutdown future: a real gRPC client registers, takes a job and delivers its result
+    // (so the server serves while the drive runs); then it resolves once 20 individuals are
+    // stored.
+    let served = Arc::new(AtomicBool::new(false));
+    let shutdown = {
+        let served = served.clone();
+        async move {
+            use coevo_proto::v1::coordinator_client::CoordinatorClient;
+            use coevo_proto::v1::*;
+            let channel = loop {
+                let endpoint =
+                    tonic::transport::Endpoint::from_shared(format!("http://{addr}")).unwrap();
+                if let Ok(c) = endpoint.connect().await {
+                    break c;
+                }
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            };
+            let mut c = CoordinatorClient::with_interceptor(channel, |mut r: tonic::Request<()>| {
+                r.metadata_mut()
+                    .insert("authorization", "Bearer t".parse().unwrap());
+                Ok(r)
+            });
+            let id = c
+                .register(RegisterRequest {
+                    worker_name: "probe".into(),
+                    slots: 1,
+                    protocol_version: coevo_proto::PROTOCOL_VERSION,
+                    science_version: coevo_common::SCIENCE_VERSION,
+                })
+                .await
+                .unwrap()
+                .into_inner()
+                .worker_id;
+            let jobs = c
+                .fetch_jobs(FetchJobsRequest {
+                    worker_id: id.clone(),
+                    free_slots: 1,
+                    wait_ms: 10_000,
+                })
+                .await
+                .unwrap()
+                .into_inner()
+                .jobs;
+            let job =
+                coevo_proto::convert::decode_job(jobs[0].job_format, &jobs[0].job, &jobs[0].brain)
+                    .unwrap();
+            let outcome = match synthetic(FAIL_EVERY)(&job) {
+                Ok(e) => report_result_request::Outcome::Result(
+                    coevo_proto::convert::encode_result(&e.result),
+                ),
+                Err(f) => report_result_request::Outcome::Failure(f.to_wire()),
+            };
+            let ack = c
+                .report_result(ReportResultRequest {
+                    worker_id: id,
+                    job_id: jobs[0].job_id,
+                    attempt: jobs[0].attempt,
+                    outcome: Some(outcome),
+                    result_format: coevo_proto::RESULT_FORMAT,
+                    cpu_seconds: 0.0,
+                })
+                .await
+                .unwrap()
+                .into_inner();
+            served.store(ack.accepted, Ordering::SeqCst);
+            let reader = Store::open(&path).unwrap();
+            while driver::job_counts(&reader).unwrap().1 < 20 {
+                tokio::time::sleep(Duration::from_millis(2)).await;
+            }
         }
     };
     let slow = {
@@ -294,7 +381,11 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
     };
     let executed = execution::run(&settings, &store, &mut quiet(&store), slow, shutdown).unwrap();
     assert!(executed.summary.interrupted);
-    assert!(executed.bound.is_some_and(|a| a.port() != 0));
+    assert_eq!(executed.bound, Some(addr));
+    assert!(
+        served.load(Ordering::SeqCst),
+        "a remote result was accepted while it ran"
+    );
     // Resumed by a plain local execution: the uninterrupted results.
     let executed = execution::run(
         &ExecutionConfig::local(2),

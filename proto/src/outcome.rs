@@ -68,7 +68,6 @@ impl JobFailure {
         v1::Failure {
             kind: self.kind.name().to_string(),
             message: self.message.clone(),
-            retryable: false,
         }
     }
 
@@ -119,7 +118,6 @@ mod tests {
         let e = JobFailure::from_wire(&v1::Failure {
             kind: "gremlins".into(),
             message: String::new(),
-            retryable: true,
         })
         .unwrap_err();
         assert!(e.to_string().contains("gremlins"), "{e}");

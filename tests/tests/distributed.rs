@@ -41,13 +41,25 @@ fn a_restarted_coordinator_is_rejoined_by_its_workers() {
     let db = dir.path().join("r.sqlite");
     let port = free_port();
     let mut coordinator = start_coordinator(&db, port, &token, false);
-    let mut a = start_worker(port, &token);
-    let mut b = start_worker(port, &token);
+    let url = format!("http://127.0.0.1:{port}");
+    let mut a = start_worker_at(dir.path(), "a", &url, &token, 1);
+    let mut b = start_worker_at(dir.path(), "b", &url, &token, 1);
     assert!(wait_until(LONG, || stored(&db) >= 3), "no progress");
     coordinator.kill().unwrap();
     coordinator.wait().unwrap();
     let before = stored(&db);
     assert!(before < 12, "the run finished before the restart");
+    // The workers say that they lost the coordinator, naming it.
+    for w in ["a", "b"] {
+        assert!(
+            wait_until(Duration::from_secs(20), || {
+                let log = log_of(dir.path(), w);
+                log.contains("cannot reach the coordinator") && log.contains(&url)
+            }),
+            "worker {w} did not warn:\n{}",
+            log_of(dir.path(), w)
+        );
+    }
     let mut coordinator = start_coordinator(&db, port, &token, true);
     let status = wait_exit(&mut coordinator, LONG).expect("the resumed run finished");
     assert!(status.success());
@@ -56,6 +68,13 @@ fn a_restarted_coordinator_is_rejoined_by_its_workers() {
         let _ = w.wait();
     }
     assert_eq!(export(&db), reference);
+    for w in ["a", "b"] {
+        assert!(
+            log_of(dir.path(), w).contains("reached the coordinator again"),
+            "{}",
+            log_of(dir.path(), w)
+        );
+    }
 }
 
 #[test]
@@ -279,6 +298,21 @@ fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
     );
     assert!(stats.chunks_delayed > 0, "{stats:?}");
     assert!(stats.connections > 2, "workers reconnected: {stats:?}");
+    // Every slot of every worker survived the faults: each still reported results at the end.
+    for w in ["a", "b"] {
+        let log = log_of(dir.path(), w);
+        let reported: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("result reported"))
+            .collect();
+        let last = &reported[reported.len().saturating_sub(12)..];
+        for slot in ["slot=0", "slot=1"] {
+            assert!(
+                last.iter().any(|l| l.contains(slot)),
+                "worker {w}'s {slot} stopped reporting:\n{log}"
+            );
+        }
+    }
     eprintln!(
         "fault-proxy study: {faulty_seconds:.1} s (local {local_seconds:.1} s); proxy {stats:?}"
     );
@@ -312,6 +346,10 @@ fn a_coordinator_paused_three_times_gives_the_local_results() {
         "the coordinator noticed its stalls:\n{log}"
     );
     assert!(!log.contains("poison"), "{log}");
+    assert!(
+        !log.contains("worker lost"),
+        "the stall grace kept the worker:\n{log}"
+    );
 }
 
 #[test]
@@ -436,4 +474,39 @@ fn insecure_settings_are_refused_with_the_reason() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("is empty"));
+}
+
+#[test]
+fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
+    let mut run = EightGenerations::start();
+    let mut a = run.worker("a", 2);
+    assert!(
+        wait_until(LONG, || stored(&run.db) >= run.total / 3),
+        "no progress"
+    );
+    // The worker freezes with its jobs in hand, so the drain that the first signal starts
+    // has something to wait for (until their leases expire); the second signal ends it at
+    // once.
+    signal(&a, "-STOP");
+    terminate(&run.coordinator);
+    std::thread::sleep(Duration::from_millis(300));
+    terminate(&run.coordinator);
+    let status = wait_exit(&mut run.coordinator, Duration::from_secs(10))
+        .expect("the second signal exits at once");
+    let log = log_of(run.dir.path(), "coordinator");
+    assert_eq!(status.code(), Some(130), "{log}");
+    assert!(log.contains("second signal"), "{log}");
+    // Every stored row is complete: the database opens, exports and resumes identically.
+    assert!(stored(&run.db) < run.total);
+    signal(&a, "-CONT");
+    let mut coordinator = start_coordinator(&run.db, run.port, &run.token, true);
+    let status = wait_exit(&mut coordinator, LONG).expect("the resumed run finished");
+    let _ = a.kill();
+    let _ = a.wait();
+    assert!(
+        status.success(),
+        "{}",
+        log_of(run.dir.path(), "coordinator")
+    );
+    assert_eq!(export(&run.db), run.reference);
 }

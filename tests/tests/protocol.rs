@@ -49,7 +49,6 @@ fn register(protocol: u32, science: u32) -> RegisterRequest {
         slots: 1,
         protocol_version: protocol,
         science_version: science,
-        previous_worker_id: String::new(),
     }
 }
 
@@ -107,16 +106,6 @@ async fn refusals_are_clear_and_change_nothing() {
         result_format: 1,
         cpu_seconds: 0.5,
     };
-    // A result for a job that was never handed out.
-    let e = c
-        .report_result(report(
-            12345,
-            1,
-            report_result_request::Outcome::Result(b"{}".to_vec()),
-        ))
-        .await
-        .unwrap_err();
-    assert_eq!(e.code(), Code::NotFound);
     // An unknown worker.
     let e = c
         .heartbeat(HeartbeatRequest {
@@ -144,6 +133,17 @@ async fn refusals_are_clear_and_change_nothing() {
         .jobs;
     assert_eq!(jobs.len(), 1);
     let job = jobs[0].clone();
+    // A result for a job that was never handed out (now that a batch is queued: before it a
+    // starting coordinator answers `unavailable`, and the worker sends the result again).
+    let e = c
+        .report_result(report(
+            12345,
+            1,
+            report_result_request::Outcome::Result(b"{}".to_vec()),
+        ))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
     let decoded = coevo_proto::convert::decode_job(job.job_format, &job.job, &job.brain).unwrap();
     let e = c
         .report_result(report(
@@ -157,7 +157,6 @@ async fn refusals_are_clear_and_change_nothing() {
     let failure = Failure {
         kind: "evaluation".into(),
         message: "x".into(),
-        retryable: false,
     };
     let stale = c
         .report_result(report(
@@ -216,7 +215,7 @@ async fn refusals_are_clear_and_change_nothing() {
                 .await
                 .map(|_| ()),
             1 => c
-                .fetch_jobs(match below(&mut rng, 3) {
+                .fetch_jobs(match below(&mut rng, 4) {
                     0 => FetchJobsRequest {
                         wait_ms: 0,
                         ..fetch(unknown)
@@ -225,6 +224,10 @@ async fn refusals_are_clear_and_change_nothing() {
                         free_slots: 0,
                         wait_ms: 0,
                         ..fetch(me.clone())
+                    },
+                    2 => FetchJobsRequest {
+                        wait_ms: 0,
+                        ..fetch("local".into())
                     },
                     _ => FetchJobsRequest {
                         wait_ms: 0,
@@ -281,7 +284,14 @@ async fn refusals_are_clear_and_change_nothing() {
                 c.report_result(r).await.map(|_| ())
             }
             4 => c
-                .heartbeat(match below(&mut rng, 3) {
+                .heartbeat(match below(&mut rng, 4) {
+                    // The coordinator's own threads' name is nobody else's.
+                    3 => HeartbeatRequest {
+                        worker_id: "local".into(),
+                        state: 1,
+                        running: 0,
+                        running_jobs: vec![],
+                    },
                     0 => HeartbeatRequest {
                         worker_id: unknown,
                         state: 1,

@@ -29,7 +29,6 @@ pub mod tls_probe;
 use coevo_proto::v1::DeregisterRequest;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::watch;
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -77,21 +76,24 @@ pub async fn run(
     let threads = config.threads.max(1);
     let session = Arc::new(session::Session::new(config, health.clone())?);
     // Connect first, so a fatal refusal (token, versions, TLS) ends the worker at once.
-    let first = session.current();
+    let first = session.current(true);
     tokio::pin!(first);
     tokio::pin!(shutdown);
     tokio::select! {
-        r = &mut first => { r?; }
+        r = &mut first => {
+            if r.is_err() {
+                return Err(session.fatal_error().await);
+            }
+        }
         () = &mut shutdown => return Ok(()),
     }
-    let (drain, draining) = watch::channel(false);
     let heartbeat = {
-        let (session, draining) = (session.clone(), draining.clone());
-        tokio::spawn(async move { session.heartbeat_loop(draining).await })
+        let session = session.clone();
+        tokio::spawn(async move { session.heartbeat_loop().await })
     };
     let mut slots = tokio::task::JoinSet::new();
-    for _ in 0..threads {
-        slots.spawn(slot::run(session.clone(), draining.clone()));
+    for i in 0..threads {
+        slots.spawn(slot::run(session.clone(), i));
     }
     let all_slots = async {
         while let Some(ended) = slots.join_next().await {
@@ -113,7 +115,7 @@ pub async fn run(
     }
     // Drain: stop fetching, let running jobs finish and report, then leave.
     tracing::info!("draining");
-    let _ = drain.send(true);
+    session.start_drain();
     health.set_serving(false).await;
     let drained = tokio::time::timeout(drain_timeout, async {
         tokio::select! {
@@ -131,7 +133,9 @@ pub async fn run(
         Ok(Ok(())) => {}
     }
     heartbeat.abort();
-    if let Ok(Ok(mut r)) = tokio::time::timeout(Duration::from_secs(5), session.current()).await {
+    if let Ok(Ok(mut r)) =
+        tokio::time::timeout(Duration::from_secs(5), session.current(false)).await
+    {
         let left = r
             .client
             .deregister(DeregisterRequest {

@@ -4,7 +4,7 @@
 //! worker's drain deadline drops it. The coordinator accepts a valid result from whichever
 //! worker delivers it first, so re-sending under a new registration is safe.
 
-use crate::session::{Session, fatal};
+use crate::session::{NoSession, Session, fatal};
 use coevo_proto::v1::ReportResultRequest;
 use std::time::Duration;
 use tonic::Code;
@@ -20,13 +20,14 @@ pub enum Delivery {
     Fatal,
 }
 
-/// Sends `request` until the coordinator answers it definitely.
-pub async fn deliver(session: &Session, mut request: ReportResultRequest) -> Delivery {
+/// Sends `request` (of slot number `slot`) until the coordinator answers it definitely.
+pub async fn deliver(session: &Session, mut request: ReportResultRequest, slot: usize) -> Delivery {
     let mut pause = Duration::from_millis(100);
     let mut tries = 0u32;
     loop {
-        let Ok(mut r) = session.current().await else {
-            return Delivery::Fatal;
+        let mut r = match session.current(false).await {
+            Ok(r) => r,
+            Err(NoSession::Fatal | NoSession::Draining) => return Delivery::Fatal,
         };
         request.worker_id = r.worker_id.clone();
         tries += 1;
@@ -35,6 +36,7 @@ pub async fn deliver(session: &Session, mut request: ReportResultRequest) -> Del
                 let ack = ack.into_inner();
                 return if ack.accepted {
                     tracing::info!(
+                        slot,
                         job = request.job_id,
                         attempt = request.attempt,
                         "result reported"
@@ -45,8 +47,8 @@ pub async fn deliver(session: &Session, mut request: ReportResultRequest) -> Del
                     Delivery::Declined(ack.note)
                 };
             }
-            Err(s) if s.code() == Code::InvalidArgument || s.code() == Code::NotFound => {
-                tracing::warn!(job = request.job_id, status = %s, "report refused");
+            Err(s) if final_answer(s.code(), tries) => {
+                tracing::warn!(job = request.job_id, status = %s, tries, "report refused");
                 return Delivery::Declined(s.message().to_string());
             }
             Err(s) => {
@@ -60,6 +62,41 @@ pub async fn deliver(session: &Session, mut request: ReportResultRequest) -> Del
                 tokio::time::sleep(pause).await;
                 pause = (pause * 2).min(Duration::from_secs(2));
             }
+        }
+    }
+}
+
+/// Whether a status answers a report for good. Transport trouble (unavailable, deadline,
+/// cancelled, aborted) is retried for as long as it takes; an error the coordinator's handler
+/// returned (unknown, internal) a few times, in case a connection reset surfaced as one; any
+/// other answer (invalid, unknown job, too large, unimplemented) ends it: re-sending the same
+/// bytes would get the same answer. The job then drops out of the heartbeats, and its lease
+/// goes back to the queue.
+fn final_answer(code: Code, tries: u32) -> bool {
+    match code {
+        Code::Unavailable | Code::DeadlineExceeded | Code::Cancelled | Code::Aborted => false,
+        Code::Unknown | Code::Internal => tries >= 10,
+        Code::Unauthenticated | Code::FailedPrecondition => false,
+        _ => true,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_transport_trouble_is_retried_for_ever() {
+        assert!(!final_answer(Code::Unavailable, 1000));
+        assert!(!final_answer(Code::Unknown, 3) && final_answer(Code::Unknown, 10));
+        for code in [
+            Code::InvalidArgument,
+            Code::NotFound,
+            Code::OutOfRange,
+            Code::ResourceExhausted,
+            Code::Unimplemented,
+        ] {
+            assert!(final_answer(code, 1), "{code:?}");
         }
     }
 }

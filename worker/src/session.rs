@@ -1,6 +1,5 @@
 //! The session with the coordinator: one registration shared by every slot, made on demand
-//! and made again (continuing the old registration where the coordinator still knows it) when
-//! the coordinator forgot this worker. Connecting retries with backoff and says so at warn
+//! and made again (under a new id) when the coordinator forgot this worker. Connecting retries with backoff and says so at warn
 //! level (the URL, TLS or not, the error); a plain-http dial to a TLS coordinator is found out
 //! and refused with that reason. Refusals that retrying cannot cure (token, versions, TLS
 //! mismatch) are fatal and stop the worker. The heartbeat loop lives here too: it lists the
@@ -56,6 +55,15 @@ pub fn fatal(status: &Status) -> Option<WorkerError> {
     }
 }
 
+/// Why [`Session::current`] gave no registration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoSession {
+    /// A fatal refusal stopped the worker (see [`Session::fatal_error`]).
+    Fatal,
+    /// The worker drains (only for callers that asked to give up then).
+    Draining,
+}
+
 /// One registration.
 #[derive(Clone)]
 pub struct Registration {
@@ -76,10 +84,10 @@ pub struct Session {
     token: Token,
     current: tokio::sync::Mutex<Option<Registration>>,
     generation: std::sync::atomic::AtomicU64,
-    previous_id: Mutex<String>,
     /// The jobs this worker holds (running, or with a result not yet delivered).
     pub running: Mutex<BTreeSet<u64>>,
     fatal: watch::Sender<Option<WorkerError>>,
+    drain: watch::Sender<bool>,
     health: crate::health::Health,
 }
 
@@ -119,9 +127,9 @@ impl Session {
             token,
             current: tokio::sync::Mutex::new(None),
             generation: std::sync::atomic::AtomicU64::new(0),
-            previous_id: Mutex::new(String::new()),
             running: Mutex::new(BTreeSet::new()),
             fatal: watch::channel(None).0,
+            drain: watch::channel(false).0,
             health,
         })
     }
@@ -131,9 +139,19 @@ impl Session {
         &self.config
     }
 
-    /// Stops the worker with a fatal error.
+    /// Stops the worker with a fatal error (kept even before anyone waits for it).
     pub fn set_fatal(&self, e: &WorkerError) {
-        let _ = self.fatal.send(Some(e.clone()));
+        self.fatal.send_replace(Some(e.clone()));
+    }
+
+    /// Starts the drain: slots stop fetching, heartbeats say so.
+    pub fn start_drain(&self) {
+        self.drain.send_replace(true);
+    }
+
+    /// Whether the worker drains, as a notification.
+    pub fn draining(&self) -> watch::Receiver<bool> {
+        self.drain.subscribe()
     }
 
     /// Resolves with the first fatal error.
@@ -169,8 +187,13 @@ impl Session {
     }
 
     /// The current registration, connecting and registering (with backoff, for as long as it
-    /// takes) when there is none. Errs only for a fatal refusal.
-    pub async fn current(&self) -> Result<Registration, WorkerError> {
+    /// takes) when there is none. Errs for a fatal refusal, and, with `until_drain`, when the
+    /// worker starts draining while it waits.
+    pub async fn current(&self, until_drain: bool) -> Result<Registration, NoSession> {
+        let mut drain = self.draining();
+        if until_drain && *drain.borrow() {
+            return Err(NoSession::Draining);
+        }
         let mut g = self.current.lock().await;
         if let Some(r) = g.as_ref() {
             return Ok(r.clone());
@@ -190,7 +213,7 @@ impl Session {
                 }
                 Err(Err(fatal)) => {
                     self.set_fatal(&fatal);
-                    return Err(fatal);
+                    return Err(NoSession::Fatal);
                 }
                 Err(Ok(why)) => {
                     failures += 1;
@@ -210,9 +233,12 @@ impl Session {
                     {
                         let e = WorkerError::TlsMismatch(self.config.coordinator.clone());
                         self.set_fatal(&e);
-                        return Err(e);
+                        return Err(NoSession::Fatal);
                     }
-                    tokio::time::sleep(backoff).await;
+                    tokio::select! {
+                        () = tokio::time::sleep(backoff) => {}
+                        _ = drain.wait_for(|d| *d), if until_drain => return Err(NoSession::Draining),
+                    }
                     backoff = (backoff * 2).min(Duration::from_secs(3));
                 }
             }
@@ -229,18 +255,12 @@ impl Session {
         let mut client = CoordinatorClient::with_interceptor(channel, self.token.clone())
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
-        let previous = self
-            .previous_id
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .clone();
         let reg = client
             .register(RegisterRequest {
                 worker_name: self.config.name.clone(),
                 slots: self.config.threads as u32,
                 protocol_version: PROTOCOL_VERSION,
                 science_version: coevo_common::SCIENCE_VERSION,
-                previous_worker_id: previous.clone(),
             })
             .await
             .map_err(|s| match fatal(&s) {
@@ -252,12 +272,7 @@ impl Session {
             .generation
             .fetch_add(1, std::sync::atomic::Ordering::SeqCst)
             + 1;
-        if reg.worker_id == previous {
-            tracing::info!(worker_id = %reg.worker_id, "registration continued");
-        } else {
-            tracing::info!(worker_id = %reg.worker_id, "registered");
-        }
-        *self.previous_id.lock().unwrap_or_else(|p| p.into_inner()) = reg.worker_id.clone();
+        tracing::info!(worker_id = %reg.worker_id, "registered");
         Ok(Registration {
             client,
             worker_id: reg.worker_id,
@@ -266,10 +281,14 @@ impl Session {
         })
     }
 
-    /// Heartbeats until dropped: the jobs held, and whether the worker drains.
-    pub async fn heartbeat_loop(&self, mut draining: watch::Receiver<bool>) {
+    /// Heartbeats until dropped: the jobs held, and whether the worker drains. Losing the
+    /// coordinator (transport errors) and finding it again are said at warn level.
+    pub async fn heartbeat_loop(&self) {
+        let mut draining = self.draining();
+        let mut failing_since: Option<tokio::time::Instant> = None;
+        let mut last_warn = tokio::time::Instant::now();
         loop {
-            let Ok(mut r) = self.current().await else {
+            let Ok(mut r) = self.current(false).await else {
                 return;
             };
             let state = if *draining.borrow() {
@@ -288,7 +307,11 @@ impl Session {
                 })
                 .await;
             match sent {
-                Ok(_) => {}
+                Ok(_) => {
+                    if let Some(since) = failing_since.take() {
+                        tracing::warn!(coordinator = %self.config.coordinator, after_s = since.elapsed().as_secs(), "reached the coordinator again");
+                    }
+                }
                 Err(s) if s.code() == Code::NotFound => {
                     tracing::warn!(worker_id = %r.worker_id, "the coordinator forgot this worker (restarted, or it thought us lost): registering again");
                     self.invalidate(r.generation).await;
@@ -299,7 +322,17 @@ impl Session {
                         self.set_fatal(&f);
                         return;
                     }
-                    tracing::debug!(status = %s, "a heartbeat failed");
+                    let now = tokio::time::Instant::now();
+                    if failing_since.is_none() || now - last_warn >= Duration::from_secs(30) {
+                        last_warn = now;
+                        tracing::warn!(
+                            coordinator = %self.config.coordinator,
+                            tls = self.config.coordinator.starts_with("https://"),
+                            error = %s,
+                            "cannot reach the coordinator; retrying (finished results are kept)"
+                        );
+                    }
+                    failing_since.get_or_insert(now);
                 }
             }
             // A drain is told at once (the coordinator then leases this worker nothing more).

@@ -12,17 +12,15 @@ use coevo_proto::v1::{FetchJobsRequest, LeasedJob, ReportResultRequest, report_r
 use coevo_proto::{RESULT_FORMAT, convert};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::watch;
 use tonic::Code;
 
-/// Runs one slot until `draining` turns true (or a fatal refusal).
-pub async fn run(session: Arc<Session>, draining: watch::Receiver<bool>) {
+/// Runs slot number `slot` until the worker drains (or a fatal refusal).
+pub async fn run(session: Arc<Session>, slot: usize) {
+    let mut draining = session.draining();
     let mut backoff = Duration::from_millis(100);
     loop {
-        if *draining.borrow() {
-            return;
-        }
-        let Ok(mut r) = session.current().await else {
+        // Also gives up waiting for a connection when the drain starts.
+        let Ok(mut r) = session.current(true).await else {
             return;
         };
         let fetch = r.client.fetch_jobs(FetchJobsRequest {
@@ -48,7 +46,10 @@ pub async fn run(session: Arc<Session>, draining: watch::Receiver<bool>) {
                     session.invalidate(r.generation).await;
                 } else {
                     tracing::debug!(status = %s, "fetch failed; retrying");
-                    tokio::time::sleep(backoff).await;
+                    tokio::select! {
+                        () = tokio::time::sleep(backoff) => {}
+                        _ = draining.wait_for(|d| *d) => return,
+                    }
                     backoff = (backoff * 2).min(Duration::from_secs(3));
                 }
                 continue;
@@ -56,15 +57,18 @@ pub async fn run(session: Arc<Session>, draining: watch::Receiver<bool>) {
         };
         tracing::debug!(jobs = jobs.len(), "fetched");
         for leased in jobs {
-            if run_job(&session, leased).await == Delivery::Fatal {
+            if run_job(&session, leased, slot).await == Delivery::Fatal {
                 return;
             }
+        }
+        if *draining.borrow() {
+            return;
         }
     }
 }
 
 /// Evaluates one leased job and delivers its report; the job is listed as held meanwhile.
-async fn run_job(session: &Session, leased: LeasedJob) -> Delivery {
+async fn run_job(session: &Session, leased: LeasedJob, slot: usize) -> Delivery {
     let id = leased.job_id;
     session
         .running
@@ -83,7 +87,7 @@ async fn run_job(session: &Session, leased: LeasedJob) -> Delivery {
         result_format: RESULT_FORMAT,
         cpu_seconds,
     };
-    let delivered = deliver(session, request).await;
+    let delivered = deliver(session, request, slot).await;
     session
         .running
         .lock()

@@ -84,9 +84,18 @@ impl DispatchConfig {
         Ok(())
     }
 
-    /// A reaper tick later than this means the coordinator itself was stalled.
+    /// How often the reaper runs: a tenth of the lease timeout, between 10 and 200 ms.
+    pub fn reaper_tick(&self) -> Duration {
+        (self.lease_timeout / 10).clamp(Duration::from_millis(10), Duration::from_millis(200))
+    }
+
+    /// A reaper tick later than this means the coordinator itself was stalled: a third of
+    /// the lease timeout (at most 1 s, at least 3 ticks), so a pause that could have cost
+    /// anyone a lease is always seen as one.
     pub fn stall_threshold(&self) -> Duration {
-        self.heartbeat_interval.max(Duration::from_millis(1000))
+        (self.lease_timeout / 3)
+            .min(Duration::from_secs(1))
+            .max(3 * self.reaper_tick())
     }
 }
 
@@ -159,6 +168,7 @@ struct Inner {
     queue: JobQueue,
     registry: WorkerRegistry,
     results: Option<Sender<Outcome>>,
+    batches: u64,
     stopping: bool,
     closed: bool,
     mismatches: u64,
@@ -212,6 +222,7 @@ impl Dispatch {
                 queue: JobQueue::new(),
                 registry,
                 results: None,
+                batches: 0,
                 stopping: false,
                 closed: false,
                 mismatches: 0,
@@ -261,6 +272,7 @@ impl Dispatch {
         let mut g = self.lock();
         g.queue.submit(queued);
         g.results = Some(tx);
+        g.batches += 1;
         drop(g);
         self.wake();
         rx
@@ -290,15 +302,13 @@ impl Dispatch {
         self.wake();
     }
 
-    /// Registers a worker (or continues its registration `previous`); checks the versions.
-    /// Returns its id and whether the registration was continued.
+    /// Registers a worker under a new id; checks the versions.
     pub fn register(
         &self,
         name: &str,
         slots: u32,
         versions: (u32, u32),
-        previous: Option<&str>,
-    ) -> Result<(WorkerId, bool), DispatchError> {
+    ) -> Result<WorkerId, DispatchError> {
         let (protocol, science) = versions;
         if protocol != coevo_proto::PROTOCOL_VERSION || science != coevo_common::SCIENCE_VERSION {
             return Err(DispatchError::Version {
@@ -308,10 +318,7 @@ impl Dispatch {
                 science: coevo_common::SCIENCE_VERSION,
             });
         }
-        let r = self
-            .lock()
-            .registry
-            .register(name, slots, previous, Instant::now());
+        let r = self.lock().registry.register(name, slots, Instant::now());
         self.wake();
         Ok(r)
     }
@@ -334,7 +341,28 @@ impl Dispatch {
         } else {
             now + self.config.lease_timeout
         };
-        Ok(g.queue.lease(worker, n, now, expires))
+        let active = Self::active(&g);
+        let active: Vec<&str> = active.iter().map(String::as_str).collect();
+        Ok(g.queue.lease(worker, n, now, expires, &active))
+    }
+
+    /// The workers that can take jobs now (remote and local, with slots, not draining).
+    fn active(g: &Inner) -> Vec<String> {
+        g.registry
+            .summaries()
+            .into_iter()
+            .map(|w| w.id)
+            .chain(
+                g.registry
+                    .contains(LOCAL_WORKER)
+                    .then(|| LOCAL_WORKER.to_string()),
+            )
+            .filter(|id| {
+                g.registry
+                    .get(id)
+                    .is_some_and(|w| !w.draining && w.slots > 0)
+            })
+            .collect()
     }
 
     /// For the coordinator's own threads: waits up to `wait` for a job; None once closed.
@@ -346,11 +374,14 @@ impl Dispatch {
             }
             if !g.stopping {
                 let now = Instant::now();
+                let active = Self::active(&g);
+                let active: Vec<&str> = active.iter().map(String::as_str).collect();
                 let leased = g.queue.lease(
                     LOCAL_WORKER,
                     1,
                     now,
                     now + Duration::from_secs(3_153_600_000),
+                    &active,
                 );
                 if !leased.is_empty() {
                     return Some(leased);
@@ -387,9 +418,9 @@ impl Dispatch {
             running,
             now,
             now + self.config.lease_timeout,
-            // A lease handed out in the last two intervals may not have reached the worker's
-            // list yet.
-            2 * self.config.heartbeat_interval,
+            // A lease handed out recently may not have reached the worker's list yet (the
+            // fetch answer and the heartbeat can cross, and be delayed on the way).
+            (2 * self.config.heartbeat_interval).max(self.config.lease_timeout / 2),
         );
         if !missing.is_empty() {
             let who = g.registry.describe(worker);
@@ -408,9 +439,11 @@ impl Dispatch {
         )
     }
 
-    /// Whether `job` is one of this coordinator's jobs.
-    pub fn knows(&self, job: JobId) -> bool {
-        self.lock().queue.knows(job)
+    /// Whether `job` is one of this coordinator's jobs; None while no batch was submitted yet
+    /// (a resumed coordinator that is still reading its database cannot tell).
+    pub fn knows(&self, job: JobId) -> Option<bool> {
+        let g = self.lock();
+        (g.batches > 0).then(|| g.queue.knows(job))
     }
 
     /// A valid result for `job` from `worker` (registered or not: a worker whose coordinator
@@ -430,9 +463,18 @@ impl Dispatch {
             .complete(worker, job, digest, evaluated)
             .ok_or(DispatchError::UnknownJob(job))?;
         Ok(match outcome {
-            ResultOutcome::Accepted { index, evaluated } => {
+            ResultOutcome::Accepted {
+                index,
+                evaluated,
+                earlier_failures,
+            } => {
                 if let Some(w) = g.registry.touch(worker, Instant::now()) {
                     w.completed += 1;
+                }
+                if let Some(f) = earlier_failures.first() {
+                    g.mismatches += 1;
+                    let (a, b) = (g.registry.describe(&f.worker), g.registry.describe(worker));
+                    tracing::error!(job, failed_on = %a, error = %f.failure, computed_by = %b, "nondeterminism or a broken worker: the job failed on one worker and succeeded on another (the result was kept)");
                 }
                 if let Some(tx) = &g.results {
                     let _ = tx.send((index, Ok(*evaluated)));
@@ -475,22 +517,7 @@ impl Dispatch {
         g.registry.touch(worker, Instant::now());
         let who = g.registry.describe(worker);
         tracing::warn!(worker = %who, job, attempt, error = %failure, "a job failed");
-        let active: Vec<String> = g
-            .registry
-            .summaries()
-            .into_iter()
-            .map(|w| w.id)
-            .chain(
-                g.registry
-                    .contains(LOCAL_WORKER)
-                    .then(|| LOCAL_WORKER.to_string()),
-            )
-            .filter(|id| {
-                g.registry
-                    .get(id)
-                    .is_some_and(|w| !w.draining && w.slots > 0)
-            })
-            .collect();
+        let active = Self::active(&g);
         let active: Vec<&str> = active.iter().map(String::as_str).collect();
         let outcome = g
             .queue

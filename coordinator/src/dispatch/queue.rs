@@ -133,6 +133,9 @@ pub enum ResultOutcome {
         index: usize,
         /// The result, its learned brain restored.
         evaluated: Box<Evaluated>,
+        /// Failures reported for the job before this result (nondeterminism, or a broken
+        /// worker, when there are any).
+        earlier_failures: Vec<AttemptFailure>,
     },
     /// The job was done already; `identical` says whether this result equals the first.
     Duplicate {
@@ -239,9 +242,17 @@ impl JobQueue {
         self.entries.get(&id).map_or(&[], |e| &e.failures)
     }
 
-    /// Leases up to `n` queued jobs to `worker`, valid until `expires`. Jobs that already
-    /// failed on this worker are left for others while other jobs wait.
-    pub fn lease(&mut self, worker: &str, n: usize, now: Instant, expires: Instant) -> Vec<Lease> {
+    /// Leases up to `n` queued jobs to `worker`, valid until `expires`. A job that already
+    /// failed on this worker is left for the `active` workers that have not failed it; only
+    /// when there is none may this worker try it again.
+    pub fn lease(
+        &mut self,
+        worker: &str,
+        n: usize,
+        now: Instant,
+        expires: Instant,
+        active: &[&str],
+    ) -> Vec<Lease> {
         let mut out = Vec::new();
         let mut skipped = Vec::new();
         while out.len() < n {
@@ -254,19 +265,15 @@ impl JobQueue {
             if e.state != JobState::Queued {
                 continue;
             }
-            if e.failures.iter().any(|f| f.worker == worker) {
+            if e.failures.iter().any(|f| f.worker == worker)
+                && active
+                    .iter()
+                    .any(|a| *a != worker && !e.failures.iter().any(|f| f.worker == *a))
+            {
                 skipped.push(id);
                 continue;
             }
             out.push(Self::grant(e, id, worker, now, expires));
-        }
-        // Nothing else to do: a worker may retry a job that failed on it.
-        while out.len() < n
-            && let Some(id) = skipped.pop()
-        {
-            if let Some(e) = self.entries.get_mut(&id) {
-                out.push(Self::grant(e, id, worker, now, expires));
-            }
         }
         for id in skipped.into_iter().rev() {
             self.order.push_front(id);
@@ -418,6 +425,7 @@ impl JobQueue {
                 Some(ResultOutcome::Accepted {
                     index: e.queued.index,
                     evaluated: Box::new(evaluated),
+                    earlier_failures: e.failures.clone(),
                 })
             }
         }
@@ -455,14 +463,18 @@ impl JobQueue {
         let mut workers: Vec<&str> = e.failures.iter().map(|f| f.worker.as_str()).collect();
         workers.sort_unstable();
         workers.dedup();
-        // Only a deterministic refusal is certain to repeat on the same worker; a panic or an
-        // invalid result may not, so those wait for the failure limits.
+        // While an active worker that has not failed the job exists, it gets the job next.
+        // Once none does: a deterministic refusal would only repeat, so the job is given up;
+        // a panic or an invalid result may not repeat, so the same workers retry it up to the
+        // failure limit.
+        let nobody_left = active.iter().all(|w| workers.contains(w));
         let deterministic = matches!(
-            e.failures[0].failure.kind,
-            FailureKind::Evaluation | FailureKind::InvalidJob
+            e.failures.last().map(|f| f.failure.kind),
+            Some(FailureKind::Evaluation | FailureKind::InvalidJob)
         );
-        let nobody_left = deterministic && active.iter().all(|w| workers.contains(w));
-        if workers.len() >= rule.workers || e.failures.len() >= rule.failures || nobody_left {
+        if workers.len() >= rule.workers
+            || (nobody_left && (deterministic || e.failures.len() >= rule.failures))
+        {
             e.state = JobState::Failed;
             let first = &e.failures[0].failure;
             if e.failures.len() == 1 {
@@ -549,6 +561,49 @@ mod tests {
     const S: Duration = Duration::from_secs(1);
     const AB: &[&str] = &["a", "b"];
 
+    impl JobQueue {
+        /// A lease while workers `a` and `b` are active.
+        fn lease_t(&mut self, w: &str, n: usize, now: Instant, expires: Instant) -> Vec<Lease> {
+            self.lease(w, n, now, expires, AB)
+        }
+    }
+
+    #[test]
+    fn a_broken_worker_cannot_make_a_job_poison_while_another_worker_can_try_it() {
+        let t0 = Instant::now();
+        let f = JobFailure::new(FailureKind::Panic, "out of memory");
+        let mut q = queue(1);
+        for _ in 0..5 {
+            if let Some(l) = q.lease_t("a", 1, t0, t0 + S).pop() {
+                assert_eq!(
+                    q.fail("a", 0, l.attempt, f.clone(), RULE, AB),
+                    Some(FailureOutcome::Requeued)
+                );
+            }
+        }
+        assert_eq!(
+            q.failures(0).len(),
+            1,
+            "a does not get the job back while b can take it"
+        );
+        let l = q.lease_t("b", 1, t0, t0 + S);
+        assert_eq!(l.len(), 1);
+        let ev = evaluated(&q, 0);
+        match q.complete("b", 0, 1, ev) {
+            Some(ResultOutcome::Accepted {
+                earlier_failures, ..
+            }) => {
+                assert_eq!(
+                    earlier_failures.len(),
+                    1,
+                    "the failure before the success is reported"
+                );
+                assert_eq!(earlier_failures[0].worker, "a");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
     fn queue(n: u64) -> JobQueue {
         let mut q = JobQueue::new();
         q.submit((0..n).map(job).collect());
@@ -559,7 +614,7 @@ mod tests {
     fn a_lease_runs_until_it_expires_unless_renewed() {
         let t0 = Instant::now();
         let mut q = queue(2);
-        let l = q.lease("a", 1, t0, t0 + 3 * S);
+        let l = q.lease_t("a", 1, t0, t0 + 3 * S);
         assert_eq!((l.len(), l[0].id, l[0].attempt), (1, 0, 1));
         assert_eq!(q.counts().running, 1);
         // Renewed by a heartbeat listing it: still running after the first expiry.
@@ -568,7 +623,7 @@ mod tests {
         // Not renewed again: queued, first in line, and the next lease is attempt 2.
         assert_eq!(q.expire(t0 + 6 * S), vec![0]);
         assert_eq!(q.state(0), Some(&JobState::Queued));
-        let l = q.lease("b", 1, t0 + 6 * S, t0 + 9 * S);
+        let l = q.lease_t("b", 1, t0 + 6 * S, t0 + 9 * S);
         assert_eq!((l[0].id, l[0].attempt), (0, 2));
         // Lost leases are not failures.
         assert!(q.failures(0).is_empty());
@@ -579,7 +634,7 @@ mod tests {
     fn a_job_missing_from_its_workers_heartbeats_is_requeued() {
         let t0 = Instant::now();
         let mut q = queue(3);
-        q.lease("a", 2, t0, t0 + 10 * S);
+        q.lease_t("a", 2, t0, t0 + 10 * S);
         // Just leased: a heartbeat sent before the worker saw the lease does not requeue it.
         assert!(q.renew("a", &[], t0, t0 + 10 * S, S).is_empty());
         // Later the worker lists only job 1 (the fetch answer for job 0 was lost).
@@ -603,8 +658,8 @@ mod tests {
     fn a_leaving_worker_gives_its_leases_back() {
         let t0 = Instant::now();
         let mut q = queue(3);
-        q.lease("a", 2, t0, t0 + S);
-        q.lease("b", 1, t0, t0 + S);
+        q.lease_t("a", 2, t0, t0 + S);
+        q.lease_t("b", 1, t0, t0 + S);
         let mut back = q.release("a");
         back.sort();
         assert_eq!(back, vec![0, 1]);
@@ -616,9 +671,9 @@ mod tests {
     fn the_first_valid_result_wins_from_any_worker_and_duplicates_are_compared() {
         let t0 = Instant::now();
         let mut q = queue(1);
-        q.lease("a", 1, t0, t0 + S);
+        q.lease_t("a", 1, t0, t0 + S);
         q.expire(t0 + 2 * S);
-        q.lease("b", 1, t0 + 2 * S, t0 + 3 * S);
+        q.lease_t("b", 1, t0 + 2 * S, t0 + 3 * S);
         // a's late result (its lease expired) is accepted: the science is deterministic.
         let ev = evaluated(&q, 0);
         assert!(matches!(
@@ -662,7 +717,7 @@ mod tests {
         let t0 = Instant::now();
         let f = |m: &str| JobFailure::new(FailureKind::Evaluation, m);
         let mut q = queue(2);
-        let l = q.lease("a", 1, t0, t0 + S);
+        let l = q.lease_t("a", 1, t0, t0 + S);
         assert_eq!(l[0].id, 0);
         // Not the holder, or an old attempt: ignored.
         assert_eq!(
@@ -679,12 +734,12 @@ mod tests {
             q.fail("a", 0, 1, f("bad body"), RULE, AB),
             Some(FailureOutcome::Requeued)
         );
-        let l = q.lease("a", 1, t0, t0 + S);
+        let l = q.lease_t("a", 1, t0, t0 + S);
         assert_eq!(
             l[0].id, 1,
             "a gets the other job, not the one that failed on it"
         );
-        let l = q.lease("b", 1, t0, t0 + S);
+        let l = q.lease_t("b", 1, t0, t0 + S);
         assert_eq!((l[0].id, l[0].attempt), (0, 2));
         match q.fail("b", 0, 2, f("bad body"), RULE, AB) {
             Some(FailureOutcome::Poisoned { index, failure }) => {
@@ -719,7 +774,7 @@ mod tests {
         let t0 = Instant::now();
         let refused = JobFailure::new(FailureKind::Evaluation, "a bad body");
         let mut q = queue(1);
-        let l = q.lease("a", 1, t0, t0 + S);
+        let l = q.lease("a", 1, t0, t0 + S, &["a"]);
         let out = q
             .fail("a", 0, l[0].attempt, refused.clone(), RULE, &["a"])
             .unwrap();
@@ -735,7 +790,7 @@ mod tests {
         let f = JobFailure::new(FailureKind::Panic, "boom");
         let mut q = queue(1);
         for attempt in 1..=3 {
-            let l = q.lease("a", 1, t0, t0 + S);
+            let l = q.lease("a", 1, t0, t0 + S, &["a"]);
             assert_eq!(
                 (l[0].id, l[0].attempt),
                 (0, attempt),
@@ -751,7 +806,7 @@ mod tests {
     fn a_stall_extends_every_lease() {
         let t0 = Instant::now();
         let mut q = queue(2);
-        q.lease("a", 2, t0, t0 + S);
+        q.lease_t("a", 2, t0, t0 + S);
         q.extend_all(t0 + 10 * S);
         assert!(q.expire(t0 + 5 * S).is_empty());
         assert_eq!(q.expire(t0 + 11 * S).len(), 2);

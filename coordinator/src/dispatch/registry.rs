@@ -56,25 +56,8 @@ impl WorkerRegistry {
         }
     }
 
-    /// Registers a worker, or continues the registration `previous` when it is still known
-    /// (a worker that lost its connection keeps its id and leases).
-    pub fn register(
-        &mut self,
-        name: &str,
-        slots: u32,
-        previous: Option<&str>,
-        now: Instant,
-    ) -> (WorkerId, bool) {
-        if let Some(id) = previous
-            && id != LOCAL_WORKER
-            && let Some(w) = self.workers.get_mut(id)
-        {
-            w.name = name.to_string();
-            w.slots = slots;
-            w.last_seen = now;
-            w.draining = false;
-            return (id.to_string(), true);
-        }
+    /// Registers a worker under a new id.
+    pub fn register(&mut self, name: &str, slots: u32, now: Instant) -> WorkerId {
         self.next += 1;
         let id = format!("w{}-{}", self.prefix, self.next);
         self.workers.insert(
@@ -87,7 +70,7 @@ impl WorkerRegistry {
                 completed: 0,
             },
         );
-        (id, false)
+        id
     }
 
     /// Registers the coordinator's own threads.
@@ -179,8 +162,8 @@ mod tests {
         let t0 = Instant::now();
         let mut r = WorkerRegistry::new(7);
         r.register_local(2, t0);
-        let (a, _) = r.register("alpha", 2, None, t0);
-        let (b, _) = r.register("beta", 1, None, t0);
+        let a = r.register("alpha", 2, t0);
+        let b = r.register("beta", 1, t0);
         assert_eq!((a.as_str(), b.as_str()), ("w7-1", "w7-2"));
         r.touch(&b, t0 + 2 * S);
         // The local threads never go silent.
@@ -191,22 +174,5 @@ mod tests {
         assert_eq!(r.summaries().len(), 2);
         assert_eq!(r.describe(&a), "alpha (w7-1)");
         assert_eq!(r.describe("w9-9"), "w9-9");
-    }
-
-    #[test]
-    fn a_reconnecting_worker_continues_its_registration() {
-        let t0 = Instant::now();
-        let mut r = WorkerRegistry::new(1);
-        let (a, resumed) = r.register("alpha", 2, None, t0);
-        assert!(!resumed);
-        assert_eq!(r.register("alpha", 2, Some(&a), t0 + S), (a.clone(), true));
-        // Forgotten (reaped, or another coordinator process): a new id.
-        r.remove(&a);
-        let (b, resumed) = r.register("alpha", 2, Some(&a), t0 + S);
-        assert!(!resumed && b != a);
-        // Nobody takes over the local threads' name.
-        r.register_local(1, t0);
-        let (c, resumed) = r.register("x", 1, Some(LOCAL_WORKER), t0);
-        assert!(!resumed && c != LOCAL_WORKER);
     }
 }

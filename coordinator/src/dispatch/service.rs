@@ -54,6 +54,11 @@ fn check_worker_id(id: &str) -> Result<(), Status> {
             "worker_id is empty (register first)",
         ));
     }
+    if id == super::LOCAL_WORKER {
+        return Err(Status::invalid_argument(format!(
+            "worker_id `{id}` names the coordinator's own threads (register first)"
+        )));
+    }
     check_name("worker_id", id)
 }
 
@@ -71,19 +76,12 @@ impl Coordinator for CoordinatorService {
             )));
         }
         check_name("worker_name", &r.worker_name)?;
-        check_name("previous_worker_id", &r.previous_worker_id)?;
-        let previous = (!r.previous_worker_id.is_empty()).then_some(r.previous_worker_id.as_str());
-        let (id, resumed) = self.dispatch.register(
+        let id = self.dispatch.register(
             &r.worker_name,
             r.slots,
             (r.protocol_version, r.science_version),
-            previous,
         )?;
-        if resumed {
-            tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker reconnected (registration continued)");
-        } else {
-            tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");
-        }
+        tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");
         let c = self.dispatch.config();
         Ok(Response::new(RegisterResponse {
             worker_id: id,
@@ -135,8 +133,16 @@ impl Coordinator for CoordinatorService {
     ) -> Result<Response<ReportResultResponse>, Status> {
         let r = req.into_inner();
         check_worker_id(&r.worker_id)?;
-        if !self.dispatch.knows(r.job_id) {
-            return Err(DispatchError::UnknownJob(r.job_id).into());
+        match self.dispatch.knows(r.job_id) {
+            Some(true) => {}
+            Some(false) => return Err(DispatchError::UnknownJob(r.job_id).into()),
+            // A restarted coordinator serves before its first batch is queued: the worker
+            // keeps the result and sends it again.
+            None => {
+                return Err(Status::unavailable(
+                    "the coordinator is starting (no jobs queued yet): send the result again",
+                ));
+            }
         }
         let ack = match r.outcome {
             Some(report_result_request::Outcome::Result(bytes)) => {
@@ -234,6 +240,15 @@ pub struct TlsIdentity {
     pub key_pem: Vec<u8>,
 }
 
+/// Checks that `id` is a usable TLS identity (the certificate and key parse and match).
+pub fn check_tls(id: &TlsIdentity) -> Result<(), tonic::transport::Error> {
+    tonic::transport::Server::builder()
+        .tls_config(tonic::transport::ServerTlsConfig::new().identity(
+            tonic::transport::Identity::from_pem(id.cert_pem.clone(), id.key_pem.clone()),
+        ))
+        .map(|_| ())
+}
+
 /// Serves the coordinator on `listener` (over TLS with `tls`) until `shutdown` resolves; also
 /// runs the reaper.
 pub async fn serve(
@@ -248,7 +263,7 @@ pub async fn serve(
         tokio::spawn(async move {
             // The reaper's own lag tells whether the coordinator was stalled (SIGSTOP, a
             // paused VM, swapping): then nobody could have reached it, and nobody is reaped.
-            let every = Duration::from_millis(200);
+            let every = dispatch.config().reaper_tick();
             let mut tick = tokio::time::interval(every);
             tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             let mut last = Instant::now();

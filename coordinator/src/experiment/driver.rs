@@ -55,6 +55,10 @@ pub struct DriveSummary {
     pub failed: u64,
     /// Whether the drive stopped early (a stop was asked for): resume it with `--resume`.
     pub interrupted: bool,
+    /// On a stop: the results of jobs in flight that the drain waited for and stored.
+    pub drained: usize,
+    /// On a stop: jobs still running when the drain timeout ended it (recomputed on resume).
+    pub abandoned: usize,
     /// Wall seconds the driver spent outside evaluation: making candidates, storing results,
     /// selecting survivors, showing progress.
     pub overhead_seconds: f64,
@@ -187,10 +191,16 @@ pub fn drive<V: Evaluator>(
             overhead += stored_at.elapsed();
             Ok(())
         })?;
-        if let BatchEnd::Stopped { abandoned } = end {
+        if let BatchEnd::Stopped { drained, abandoned } = end {
             // The round is incomplete: what was stored stays, selection waits for --resume.
-            tracing::warn!(abandoned, "stopped before the generation completed");
+            tracing::warn!(
+                drained,
+                abandoned,
+                "stopped before the generation completed"
+            );
             summary.interrupted = true;
+            summary.drained = drained;
+            summary.abandoned = abandoned;
             break;
         }
         let selection = Instant::now();
