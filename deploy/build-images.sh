@@ -5,7 +5,8 @@
 # (cached in target/coevo-base/ and as the image coevo-base:bookworm).
 #
 #   deploy/build-images.sh                  # release binaries
-#   COEVO_PROFILE=debug deploy/build-images.sh   # reuse the test build (what CI does)
+#   COEVO_PROFILE=debug deploy/build-images.sh   # the debug build (CI adds COEVO_PREBUILT=1:
+#                                                # the binaries cargo test just built)
 #
 # The host must run the same Debian release as the base (bookworm), or older, so that the
 # binaries find the C library they were linked against. With a registry, deploy/Dockerfile
@@ -24,7 +25,16 @@ start=$(date +%s)
 echo "== binaries ($PROFILE)"
 case "$PROFILE" in
   release) (cd "$ROOT" && cargo build --release --locked --bin coevo --bin coevo-worker); bin=$ROOT/target/release ;;
-  debug) (cd "$ROOT" && cargo build --locked --bin coevo --bin coevo-worker); bin=$ROOT/target/debug ;;
+  debug)
+    bin=$ROOT/target/debug
+    # COEVO_PREBUILT=1 (what .ci/run sets): the binaries `cargo test --workspace` just built and
+    # tested are the ones imaged (a plain `cargo build` resolves other features and would
+    # compile them again, a few minutes on 2 cores).
+    if [ "${COEVO_PREBUILT:-}" = 1 ] && [ -x "$bin/coevo" ] && [ -x "$bin/coevo-worker" ]; then
+      echo "   using the binaries the tests built ($bin)"
+    else
+      (cd "$ROOT" && cargo build --locked --bin coevo --bin coevo-worker)
+    fi ;;
   *) echo "COEVO_PROFILE must be release or debug, not $PROFILE" >&2; exit 2 ;;
 esac
 
