@@ -9,7 +9,7 @@ use coevo_coordinator::dispatch::queue::PoisonRule;
 use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, DispatchError, Lease};
 use coevo_coordinator::evaluator::{QueueEvaluator, synthetic};
 use coevo_coordinator::experiment::config::{ExperimentConfig, Preset};
-use coevo_coordinator::experiment::driver;
+use coevo_coordinator::experiment::driver::{self, DriveSummary};
 use coevo_coordinator::export;
 use coevo_coordinator::progress::{Progress, ProgressMode};
 use coevo_coordinator::shutdown::StopSignal;
@@ -48,6 +48,15 @@ fn within<T: Send + 'static>(seconds: u64, f: impl FnOnce() -> T + Send + 'stati
     });
     rx.recv_timeout(Duration::from_secs(seconds))
         .unwrap_or_else(|_| panic!("did not finish within {seconds} s (a job was lost?)"))
+}
+
+/// Drives every run of `store` through `evaluator` to the end (or to a stop), within 120 s;
+/// hands both back for the checks that follow.
+fn drive_within(store: Store, evaluator: QueueEvaluator) -> (DriveSummary, Store, QueueEvaluator) {
+    within(120, move || {
+        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
+        (summary, store, evaluator)
+    })
 }
 
 fn quiet(store: &Store) -> Progress {
@@ -199,10 +208,7 @@ fn faulty_workers_and_a_stalled_coordinator_give_the_local_results() {
         StopSignal::new(),
         Duration::from_secs(5),
     );
-    let (summary, store) = within(120, move || {
-        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
-        (summary, store)
-    });
+    let (summary, store, _) = drive_within(store, evaluator);
     done.store(true, Ordering::SeqCst);
     for t in threads {
         t.join().unwrap();
@@ -254,10 +260,7 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
             stop.stop();
         })
     };
-    let (summary, store, evaluator) = within(120, move || {
-        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
-        (summary, store, evaluator)
-    });
+    let (summary, store, evaluator) = drive_within(store, evaluator);
     stopper.join().unwrap();
     assert!(summary.interrupted, "the stop ended the drive early");
     // The drain waited for the jobs in flight (two threads were busy at the stop) and stored
@@ -275,10 +278,7 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
         StopSignal::new(),
         Duration::from_secs(5),
     );
-    let (summary, store) = within(120, move || {
-        let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
-        (summary, store)
-    });
+    let (summary, store, _) = drive_within(store, evaluator);
     assert!(!summary.interrupted);
     assert_eq!(summary.evaluated, total - stored);
     assert_eq!(exported(&store), reference);

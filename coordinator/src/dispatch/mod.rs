@@ -341,27 +341,24 @@ impl Dispatch {
         } else {
             now + self.config.lease_timeout
         };
-        let active = Self::active(&g);
-        let active: Vec<&str> = active.iter().map(String::as_str).collect();
-        Ok(g.queue.lease(worker, n, now, expires, &active))
+        let Inner {
+            queue, registry, ..
+        } = &mut *g;
+        Ok(queue.lease(worker, n, now, expires, || Self::active(registry)))
     }
 
     /// The workers that can take jobs now (remote and local, with slots, not draining).
-    fn active(g: &Inner) -> Vec<String> {
-        g.registry
+    fn active(registry: &WorkerRegistry) -> Vec<String> {
+        registry
             .summaries()
             .into_iter()
             .map(|w| w.id)
             .chain(
-                g.registry
+                registry
                     .contains(LOCAL_WORKER)
                     .then(|| LOCAL_WORKER.to_string()),
             )
-            .filter(|id| {
-                g.registry
-                    .get(id)
-                    .is_some_and(|w| !w.draining && w.slots > 0)
-            })
+            .filter(|id| registry.get(id).is_some_and(|w| !w.draining && w.slots > 0))
             .collect()
     }
 
@@ -374,14 +371,15 @@ impl Dispatch {
             }
             if !g.stopping {
                 let now = Instant::now();
-                let active = Self::active(&g);
-                let active: Vec<&str> = active.iter().map(String::as_str).collect();
-                let leased = g.queue.lease(
+                let Inner {
+                    queue, registry, ..
+                } = &mut *g;
+                let leased = queue.lease(
                     LOCAL_WORKER,
                     1,
                     now,
                     now + Duration::from_secs(3_153_600_000),
-                    &active,
+                    || Self::active(registry),
                 );
                 if !leased.is_empty() {
                     return Some(leased);
@@ -517,7 +515,7 @@ impl Dispatch {
         g.registry.touch(worker, Instant::now());
         let who = g.registry.describe(worker);
         tracing::warn!(worker = %who, job, attempt, error = %failure, "a job failed");
-        let active = Self::active(&g);
+        let active = Self::active(&g.registry);
         let active: Vec<&str> = active.iter().map(String::as_str).collect();
         let outcome = g
             .queue

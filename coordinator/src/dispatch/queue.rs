@@ -244,15 +244,22 @@ impl JobQueue {
 
     /// Leases up to `n` queued jobs to `worker`, valid until `expires`. A job that already
     /// failed on this worker is left for the `active` workers that have not failed it; only
-    /// when there is none may this worker try it again.
-    pub fn lease(
+    /// when there is none may this worker try it again. `active` is called at most once, and
+    /// only when such a job comes up, so the common fetch builds no worker list.
+    pub fn lease<A, S>(
         &mut self,
         worker: &str,
         n: usize,
         now: Instant,
         expires: Instant,
-        active: &[&str],
-    ) -> Vec<Lease> {
+        active: A,
+    ) -> Vec<Lease>
+    where
+        A: FnOnce() -> Vec<S>,
+        S: AsRef<str>,
+    {
+        let mut active = Some(active);
+        let mut listed: Vec<S> = Vec::new();
         let mut out = Vec::new();
         let mut skipped = Vec::new();
         while out.len() < n {
@@ -265,10 +272,16 @@ impl JobQueue {
             if e.state != JobState::Queued {
                 continue;
             }
+            if e.failures.iter().any(|f| f.worker == worker) {
+                if let Some(list) = active.take() {
+                    listed = list();
+                }
+            }
             if e.failures.iter().any(|f| f.worker == worker)
-                && active
+                && listed
                     .iter()
-                    .any(|a| *a != worker && !e.failures.iter().any(|f| f.worker == *a))
+                    .map(AsRef::as_ref)
+                    .any(|a: &str| a != worker && !e.failures.iter().any(|f| f.worker == a))
             {
                 skipped.push(id);
                 continue;
@@ -564,7 +577,7 @@ mod tests {
     impl JobQueue {
         /// A lease while workers `a` and `b` are active.
         fn lease_t(&mut self, w: &str, n: usize, now: Instant, expires: Instant) -> Vec<Lease> {
-            self.lease(w, n, now, expires, AB)
+            self.lease(w, n, now, expires, || AB.to_vec())
         }
     }
 
@@ -774,7 +787,7 @@ mod tests {
         let t0 = Instant::now();
         let refused = JobFailure::new(FailureKind::Evaluation, "a bad body");
         let mut q = queue(1);
-        let l = q.lease("a", 1, t0, t0 + S, &["a"]);
+        let l = q.lease("a", 1, t0, t0 + S, || vec!["a"]);
         let out = q
             .fail("a", 0, l[0].attempt, refused.clone(), RULE, &["a"])
             .unwrap();
@@ -790,7 +803,7 @@ mod tests {
         let f = JobFailure::new(FailureKind::Panic, "boom");
         let mut q = queue(1);
         for attempt in 1..=3 {
-            let l = q.lease("a", 1, t0, t0 + S, &["a"]);
+            let l = q.lease("a", 1, t0, t0 + S, || vec!["a"]);
             assert_eq!(
                 (l[0].id, l[0].attempt),
                 (0, attempt),
