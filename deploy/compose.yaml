@@ -20,11 +20,11 @@ services:
       - |
         if [ -s /data/study.sqlite ]; then
           exec coevo study --resume --db /data/study.sqlite --listen 0.0.0.0:50051 \
-            --local-threads 0 --token-file /run/secrets/coevo_token --quiet --drain-timeout-secs 60
+            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60
         else
           exec coevo study --preset "$${COEVO_PRESET}" --runs "$${COEVO_RUNS}" \
             --seed "$${COEVO_SEED}" --db /data/study.sqlite --listen 0.0.0.0:50051 \
-            --local-threads 0 --token-file /run/secrets/coevo_token --quiet --drain-timeout-secs 60
+            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60
         fi
     # SIGTERM (docker stop) drains: longer than --drain-timeout-secs.
     stop_grace_period: 90s

@@ -94,6 +94,12 @@ ok "exit 3: $(tail -1 "$TMP/notoken.log")"
 step "study 1 completes with results identical to the local run"
 wait_for 600 "the study to finish" exited "$(coordinator)"
 same_as_local study1
+for w in $(dc ps -aq worker); do
+  wait_for 30 "worker $w to exit when the study is complete" exited "$w"
+  [ "$(docker inspect -f '{{.State.ExitCode}}' "$w")" = 0 ] || fail "worker $w exited $(docker inspect -f '{{.State.ExitCode}}' "$w") after the study, expected 0"
+  has "$w" "the study is complete" || fail "worker $w did not say the study is complete"
+done
+ok "the workers exited 0 when the coordinator said the study is complete"
 dc down -v -t 3 >/dev/null 2>&1
 
 step "study 2: the same study through node loss, a partition, a drain and a coordinator restart"

@@ -4,6 +4,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("cargo:rerun-if-changed=coevo/v1/coordinator.proto");
     let fds = protox::compile(["coevo/v1/coordinator.proto"], ["."])?;
     tonic_prost_build::configure()
+        // A leased job's bytes are shared with the coordinator's queue (one copy of each
+        // 49 KB brain however many leases and answers hold it), not copied per lease.
+        .bytes(".coevo.v1.LeasedJob")
         .build_server(true)
         .build_client(true)
         .compile_fds(fds)?;

@@ -190,6 +190,18 @@ pub fn start_coordinator(db: &Path, port: u16, token: &Path, resume: bool) -> Ch
 
 /// Starts a worker with `threads` threads dialling `url`, its log `NAME.log` in `dir`.
 pub fn start_worker_at(dir: &Path, name: &str, url: &str, token: &Path, threads: u32) -> Child {
+    start_worker_with(dir, name, url, token, threads, &[])
+}
+
+/// [`start_worker_at`] with `extra` flags.
+pub fn start_worker_with(
+    dir: &Path,
+    name: &str,
+    url: &str,
+    token: &Path,
+    threads: u32,
+    extra: &[&str],
+) -> Child {
     command("coevo-worker")
         .args([
             "--coordinator",
@@ -201,6 +213,7 @@ pub fn start_worker_at(dir: &Path, name: &str, url: &str, token: &Path, threads:
             "--name",
             name,
         ])
+        .args(extra)
         .env("RUST_LOG", "warn,coevo_worker=info") // warnings, and each result reported with its slot
         .stdout(Stdio::null())
         .stderr(log_file(dir, name))

@@ -1,7 +1,13 @@
-//! `coevo bench-dispatch`: the coordinator's capacity. Many light in-process gRPC clients act
-//! as workers that answer every job at once with a canned result; the coordinator leases,
-//! receives, decodes and stores (SQLite, one transaction per result) a batch of jobs. Reports
-//! jobs per second end to end and how many workers were connected.
+//! `coevo bench-dispatch`: what one coordinator holds. The real coordinator service (token,
+//! heartbeat interval and lease timeout as configured, the evaluator and SQLite storage of a
+//! study) serves one batch of jobs of the paper's size (its preset: 440 x 14 brains) to fake
+//! workers run in another process (`coevo bench-dispatch-workers`, see [`fake_workers`]) that
+//! behave like real ones: each has its own connection, registers with S slots, heartbeats
+//! at the coordinator's interval listing the jobs it holds, long-polls, sends the token, and
+//! answers each job at once with a result of a real result's size. It reports jobs per
+//! second end to end (first lease to last result stored), the p50 and p99 lease latency
+//! (a fetch's round trip when a job was waiting), heartbeats per second and the coordinator's
+//! peak resident memory (`VmHWM`), and that memory before the batch.
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, service};
 use crate::evaluator::{Evaluator, QueueEvaluator};
@@ -10,19 +16,47 @@ use crate::experiment::ea::{self, Individual};
 use crate::shutdown::StopSignal;
 use crate::storage::Store;
 use coevo_common::evaluate::placeholder;
-use coevo_proto::v1::coordinator_client::CoordinatorClient;
-use coevo_proto::v1::{
-    FetchJobsRequest, RegisterRequest, ReportResultRequest, report_result_request,
-};
 use serde_json::{Value, json};
-use std::time::Instant;
+use std::io::BufRead;
+use std::time::{Duration, Instant};
 
-/// Runs the benchmark with `workers` clients over `jobs` jobs.
-pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
+/// What to measure.
+#[derive(Debug, Clone)]
+pub struct BenchDispatchOptions {
+    /// Fake workers.
+    pub workers: usize,
+    /// Slots of each.
+    pub slots: u32,
+    /// Jobs in the batch.
+    pub jobs: usize,
+    /// The coordinator's settings (heartbeat interval, lease timeout).
+    pub dispatch: DispatchConfig,
+}
+
+/// Peak and current resident memory of this process, in MB (Linux; 0 elsewhere).
+pub fn resident_mb() -> (f64, f64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+            .map_or(0.0, |kb| kb / 1024.0)
+    };
+    (field("VmHWM:"), field("VmRSS:"))
+}
+
+/// Runs the benchmark; the fake workers are `worker_command` (this binary's hidden
+/// `bench-dispatch-workers` subcommand) with the coordinator's URL and token appended.
+pub fn run(
+    options: &BenchDispatchOptions,
+    worker_command: std::process::Command,
+) -> anyhow::Result<Value> {
     let dir = tempfile::tempdir()?;
     let store = Store::create(&dir.path().join("bench.sqlite"))?;
-    let mut config = Preset::Smoke.config();
-    config.population = jobs.max(2);
+    // The paper's configuration: its brains are 440 x 14.
+    let mut config = Preset::Paper.config();
+    config.population = options.jobs.max(2);
     let run_id = store.add_run(0, &config)?;
     let (candidates, _) = ea::initial(&config);
     let batch: Vec<_> = candidates
@@ -30,13 +64,10 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
         .map(|c| BatchJob {
             run: run_id,
             individual: c.id,
-            job: c.job.clone(),
+            job: &c.job,
         })
         .collect();
-    // The canned answer: a placeholder result (what a failed job records), valid on the wire.
-    let mut canned = placeholder(&batch[0].job);
-    canned.invalid = false;
-    let canned = coevo_proto::convert::encode_result(&canned);
+    let (_, before_mb) = resident_mb();
 
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -44,101 +75,71 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
         .build()?;
     let listener = runtime.block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))?;
     let addr = listener.local_addr()?;
-    // The fake clients do not heartbeat: a long lease timeout keeps them registered.
-    let dispatch = Dispatch::new(
-        DispatchConfig {
-            lease_timeout: std::time::Duration::from_secs(600),
-            ..DispatchConfig::default()
-        },
-        1,
-        0,
-    );
+    let dispatch = Dispatch::new(options.dispatch.clone(), 1, 0);
+    let token = "bench-dispatch-token".to_string();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    runtime.spawn(service::serve(
+    let served = runtime.spawn(service::serve(
         dispatch.clone(),
         listener,
-        None,
+        Some(token.clone()),
         None,
         async move {
             let _ = stopped.await;
         },
     ));
-    // The clients share a few HTTP/2 connections, as many workers behind few hosts would.
-    let clients = runtime.block_on(async {
-        let mut channels = Vec::new();
-        for _ in 0..8 {
-            let ch = loop {
-                if let Ok(c) = tonic::transport::Channel::from_shared(format!("http://{addr}"))?
-                    .connect()
-                    .await
-                {
-                    break c;
-                }
-            };
-            channels.push(ch);
-        }
-        let mut handles = Vec::new();
-        for w in 0..workers {
-            let mut client = CoordinatorClient::new(channels[w % channels.len()].clone());
-            let canned = canned.clone();
-            handles.push(tokio::spawn(async move {
-                let id = client
-                    .register(RegisterRequest {
-                        worker_name: format!("fake-{w}"),
-                        slots: 1,
-                        protocol_version: coevo_proto::PROTOCOL_VERSION,
-                        science_version: coevo_common::SCIENCE_VERSION,
-                    })
-                    .await?
-                    .into_inner()
-                    .worker_id;
-                loop {
-                    let jobs = client
-                        .fetch_jobs(FetchJobsRequest {
-                            worker_id: id.clone(),
-                            free_slots: 1,
-                            wait_ms: 1000,
-                        })
-                        .await?
-                        .into_inner()
-                        .jobs;
-                    for j in jobs {
-                        client
-                            .report_result(ReportResultRequest {
-                                worker_id: id.clone(),
-                                job_id: j.job_id,
-                                attempt: j.attempt,
-                                outcome: Some(report_result_request::Outcome::Result(
-                                    canned.clone(),
-                                )),
-                                result_format: coevo_proto::RESULT_FORMAT,
-                                cpu_seconds: 0.0,
-                            })
-                            .await?;
-                    }
-                }
-                #[allow(unreachable_code)]
-                Ok::<(), tonic::Status>(())
-            }));
-        }
-        Ok::<_, anyhow::Error>(handles)
-    })?;
-    // Wait until every client is registered (heartbeats are not sent: keep the lease timeout
-    // out of the way by finishing well within it per job).
+    let mut command = worker_command;
+    command
+        .args(["--coordinator", &format!("http://{addr}")])
+        .args(["--workers", &options.workers.to_string()])
+        .args(["--slots", &options.slots.to_string()])
+        .env("COEVO_BENCH_TOKEN", &token)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::inherit());
+    let mut child = command.spawn()?;
+    let stdout = child.stdout.take().expect("piped");
+    // Everyone registered before the batch is queued.
     let t0 = Instant::now();
-    while dispatch.workers().len() < workers && t0.elapsed().as_secs() < 60 {
-        std::thread::sleep(std::time::Duration::from_millis(10));
+    while dispatch.workers().len() < options.workers {
+        if t0.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            anyhow::bail!(
+                "only {} of {} fake workers registered within 120 s",
+                dispatch.workers().len(),
+                options.workers
+            );
+        }
+        if let Some(status) = child.try_wait()? {
+            anyhow::bail!("the fake workers exited early ({status})");
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
     let connected = dispatch.workers().len();
-    let start = Instant::now();
-    let mut stored = 0usize;
+    // Fake workers that fail (an overloaded machine) end the benchmark with their reason
+    // instead of leaving it waiting for results that cannot come.
+    let child = std::sync::Arc::new(std::sync::Mutex::new(child));
+    let batch_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let (child, batch_done) = (child.clone(), batch_done.clone());
+        std::thread::spawn(move || {
+            while !batch_done.load(std::sync::atomic::Ordering::SeqCst) {
+                let exited = child.lock().map(|mut c| c.try_wait()).ok();
+                if let Some(Ok(Some(status))) = exited {
+                    eprintln!("error: the fake workers exited during the batch ({status})");
+                    std::process::exit(1);
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        });
+    }
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         0,
         crate::evaluator::science(),
         StopSignal::new(),
-        std::time::Duration::from_secs(60),
+        Duration::from_secs(60),
     );
+    let start = Instant::now();
+    let mut stored = 0usize;
     evaluator.evaluate(&batch, &mut |i, outcome| {
         let c = &candidates[i];
         let evaluated = outcome.map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -159,14 +160,269 @@ pub fn run(workers: usize, jobs: usize) -> anyhow::Result<Value> {
         Ok::<(), anyhow::Error>(())
     })?;
     let seconds = start.elapsed().as_secs_f64();
+    batch_done.store(true, std::sync::atomic::Ordering::SeqCst);
+    let (peak_mb, _) = resident_mb();
+    // The batch is done: the fake workers are told, print their figures and exit.
+    dispatch.complete_study();
+    let mut line = String::new();
+    std::io::BufReader::new(stdout).read_line(&mut line)?;
+    let status = child
+        .lock()
+        .map_err(|_| anyhow::anyhow!("poisoned"))?
+        .wait()?;
     let _ = stop.send(());
-    for h in clients {
-        h.abort();
+    let _ = runtime.block_on(async { tokio::time::timeout(Duration::from_secs(5), served).await });
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    if !status.success() {
+        anyhow::bail!("the fake workers failed ({status})");
     }
+    let clients: Value = serde_json::from_str(line.trim())
+        .map_err(|e| anyhow::anyhow!("the fake workers' figures `{}`: {e}", line.trim()))?;
+    let heartbeats = clients["heartbeats"].as_f64().unwrap_or(0.0);
+    let client_seconds = clients["seconds"].as_f64().unwrap_or(0.0).max(1e-9);
     Ok(json!({
         "workers_connected": connected,
+        "slots_per_worker": options.slots,
         "jobs": stored,
+        "job_brain_bytes": batch.first().map_or(0, |b| b.job.brain.weights().len() * 8),
         "seconds": seconds,
         "jobs_per_second": stored as f64 / seconds,
+        "lease_latency_p50_ms": clients["lease_latency_p50_ms"],
+        "lease_latency_p99_ms": clients["lease_latency_p99_ms"],
+        "heartbeats_per_second": heartbeats / client_seconds,
+        "heartbeat_interval_ms": options.dispatch.heartbeat_interval.as_millis() as u64,
+        "rss_before_batch_mb": before_mb,
+        "peak_rss_mb": peak_mb,
     }))
+}
+
+/// A result of a real result's size for `job`'s body: a learned weight per brain parameter of
+/// a nine-hinge body and a learning curve of the paper's length.
+fn canned_result(job: &coevo_common::evaluate::Job) -> Vec<u8> {
+    let mut r = placeholder(job);
+    r.invalid = false;
+    r.learned_weights = (0..9 * 14).map(|i| f64::from(i) * 0.001).collect();
+    r.learning_curve = (0..11).map(|i| f64::from(i) * 0.01).collect();
+    r.simulations = 280;
+    coevo_proto::convert::encode_result(&r)
+}
+
+pub mod fake_workers {
+    //! The fake workers of `coevo bench-dispatch`, in their own process: N workers with S
+    //! slots each, every one on its own connection, as the real worker does it (token,
+    //! registration, heartbeats listing held jobs at the coordinator's interval, long polls),
+    //! answering each job at once. When the coordinator says the batch is complete they print
+    //! one JSON line (lease latencies, heartbeats, seconds) and exit.
+
+    use coevo_proto::v1::coordinator_client::CoordinatorClient;
+    use coevo_proto::v1::{
+        FetchJobsRequest, HeartbeatRequest, RegisterRequest, ReportResultRequest, WorkerState,
+        report_result_request,
+    };
+    use std::collections::BTreeSet;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::{Arc, Mutex};
+    use std::time::{Duration, Instant};
+    use tonic::Request;
+    use tonic::metadata::MetadataValue;
+
+    static CANNED: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+
+    #[derive(Default)]
+    struct Tally {
+        latencies_us: Mutex<Vec<u64>>,
+        heartbeats: AtomicU64,
+    }
+
+    /// Runs `workers` fake workers with `slots` slots against `url` until the coordinator's
+    /// batch is complete; returns the JSON line to print.
+    pub fn run(url: &str, token: &str, workers: usize, slots: u32) -> anyhow::Result<String> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()?;
+        let tally = Arc::new(Tally::default());
+        let header: MetadataValue<_> = format!("Bearer {token}").parse()?;
+        let start = Instant::now();
+        runtime.block_on(async {
+            let mut all = tokio::task::JoinSet::new();
+            for w in 0..workers {
+                let (url, header, tally) = (url.to_string(), header.clone(), tally.clone());
+                all.spawn(async move { worker(w, &url, header, slots, tally).await });
+            }
+            while let Some(done) = all.join_next().await {
+                done??;
+            }
+            Ok::<(), anyhow::Error>(())
+        })?;
+        let seconds = start.elapsed().as_secs_f64();
+        let mut l = tally
+            .latencies_us
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        l.sort_unstable();
+        let quantile = |q: f64| {
+            l.get(((l.len() as f64 - 1.0) * q).round().max(0.0) as usize)
+                .map_or(0.0, |us| *us as f64 / 1000.0)
+        };
+        Ok(serde_json::json!({
+            "leases": l.len(),
+            "lease_latency_p50_ms": quantile(0.5),
+            "lease_latency_p99_ms": quantile(0.99),
+            "heartbeats": tally.heartbeats.load(Ordering::Relaxed),
+            "seconds": seconds,
+        })
+        .to_string())
+    }
+
+    async fn worker(
+        w: usize,
+        url: &str,
+        header: MetadataValue<tonic::metadata::Ascii>,
+        slots: u32,
+        tally: Arc<Tally>,
+    ) -> anyhow::Result<()> {
+        let channel = loop {
+            match tonic::transport::Endpoint::from_shared(url.to_string())?
+                .connect()
+                .await
+            {
+                Ok(c) => break c,
+                Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+            }
+        };
+        let client = CoordinatorClient::with_interceptor(channel, move |mut r: Request<()>| {
+            r.metadata_mut().insert("authorization", header.clone());
+            Ok(r)
+        })
+        .max_decoding_message_size(coevo_proto::MAX_MESSAGE_BYTES);
+        let reg = client
+            .clone()
+            .register(RegisterRequest {
+                worker_name: format!("fake-{w}"),
+                slots,
+                protocol_version: coevo_proto::PROTOCOL_VERSION,
+                science_version: coevo_common::SCIENCE_VERSION,
+            })
+            .await?
+            .into_inner();
+        let id = reg.worker_id;
+        let held = Arc::new(Mutex::new(BTreeSet::new()));
+        let beat = {
+            let (mut client, id, held, tally) =
+                (client.clone(), id.clone(), held.clone(), tally.clone());
+            let every = Duration::from_millis(u64::from(reg.heartbeat_interval_ms.max(50)));
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(every).await;
+                    let running: Vec<u64> = held
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .iter()
+                        .copied()
+                        .collect();
+                    let answer = client
+                        .heartbeat(HeartbeatRequest {
+                            worker_id: id.clone(),
+                            state: WorkerState::Active as i32,
+                            running: running.len() as u32,
+                            running_jobs: running,
+                        })
+                        .await;
+                    tally.heartbeats.fetch_add(1, Ordering::Relaxed);
+                    if answer.is_ok_and(|a| a.into_inner().study_complete) {
+                        return;
+                    }
+                }
+            })
+        };
+        // As the real worker: one long poll for every idle slot; each leased job is answered
+        // by its own task (a slot), concurrently.
+        let mut first = true;
+        let mut client = client;
+        let mut backoff = Duration::from_millis(50);
+        let idle = Arc::new(tokio::sync::Semaphore::new(slots as usize));
+        loop {
+            let mut permits = vec![idle.clone().acquire_owned().await?];
+            while let Ok(p) = idle.clone().try_acquire_owned() {
+                permits.push(p);
+            }
+            let asked = Instant::now();
+            let answer = match client
+                .fetch_jobs(FetchJobsRequest {
+                    worker_id: id.clone(),
+                    free_slots: permits.len() as u32,
+                    wait_ms: 2000,
+                })
+                .await
+            {
+                Ok(a) => a.into_inner(),
+                Err(s) if s.code() == tonic::Code::NotFound => {
+                    anyhow::bail!(
+                        "fake worker {w} was dropped by the coordinator (its heartbeats came too late: this machine cannot carry that many workers at this heartbeat interval; try --heartbeat-interval-ms 2000)"
+                    );
+                }
+                Err(s) => {
+                    // An overloaded coordinator (or this process) is retried, as a real
+                    // worker does; the figures then show it.
+                    tracing::debug!(status = %s, "fetch failed");
+                    tokio::time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(Duration::from_secs(2));
+                    continue;
+                }
+            };
+            backoff = Duration::from_millis(50);
+            if answer.study_complete {
+                break;
+            }
+            // The first poll waited for the batch to be queued: not a lease latency.
+            if !answer.jobs.is_empty() && !std::mem::take(&mut first) {
+                tally
+                    .latencies_us
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(asked.elapsed().as_micros() as u64);
+            }
+            let mut permits = permits.into_iter();
+            for j in answer.jobs {
+                let permit = permits.next();
+                held.lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(j.job_id);
+                // One canned result for all (the coordinator checks a result, not that it
+                // belongs to the job): the fake workers stay light, so the two cores measure
+                // the coordinator.
+                let result = match CANNED.get() {
+                    Some(r) => r.clone(),
+                    None => {
+                        let job = coevo_proto::convert::decode_job(j.job_format, &j.job, &j.brain)?;
+                        CANNED.get_or_init(|| super::canned_result(&job)).clone()
+                    }
+                };
+                let (mut client, id, held) = (client.clone(), id.clone(), held.clone());
+                tokio::spawn(async move {
+                    let request = ReportResultRequest {
+                        worker_id: id,
+                        job_id: j.job_id,
+                        attempt: j.attempt,
+                        outcome: Some(report_result_request::Outcome::Result(result)),
+                        result_format: coevo_proto::RESULT_FORMAT,
+                        cpu_seconds: 0.0,
+                    };
+                    let mut pause = Duration::from_millis(50);
+                    while client.report_result(request.clone()).await.is_err() {
+                        tokio::time::sleep(pause).await;
+                        pause = (pause * 2).min(Duration::from_secs(2));
+                    }
+                    held.lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .remove(&j.job_id);
+                    drop(permit);
+                });
+            }
+        }
+        beat.abort();
+        Ok(())
+    }
 }

@@ -1,5 +1,6 @@
 //! The command line: every command, flag and help text of `coevo`.
 
+use crate::storage::JournalMode;
 use clap::{Args, Parser, Subcommand};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
@@ -13,6 +14,9 @@ pub struct Cli {
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+    /// Log lines (stderr) as plain text or as one JSON object per line, for log shippers.
+    #[arg(long, global = true, default_value = "text", value_parser = ["text", "json"])]
+    pub log_format: String,
 }
 
 /// The top-level commands.
@@ -33,6 +37,9 @@ pub enum Command {
     /// Run the paper's design: query {bfs, random} x system {lamarckian, darwinian} x --runs
     /// repetitions, each with its frozen-body control, in one database.
     Study(StudyArgs),
+    /// Where a study stands (read-only; works while it runs): per run its generation,
+    /// individuals, failures, simulations and CPU time, then the throughput and an ETA.
+    Status(StatusArgs),
     /// Export stored results.
     #[command(subcommand)]
     Export(ExportCommand),
@@ -76,12 +83,34 @@ pub enum Command {
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
     BenchDispatch {
-        /// Fake workers (gRPC clients) connected.
+        /// Fake workers, each on its own connection, in another process.
         #[arg(long, default_value_t = 1000)]
         workers: usize,
-        /// Jobs in the batch.
+        /// Evaluation slots of each fake worker.
+        #[arg(long, default_value_t = 32)]
+        slots: u32,
+        /// Jobs in the batch (paper-size: 440 x 14 brains).
         #[arg(long, default_value_t = 20000)]
         jobs: usize,
+        /// How often the fake workers heartbeat, in ms.
+        #[arg(long, default_value_t = 500)]
+        heartbeat_interval_ms: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The fake workers of bench-dispatch (started by it; not for users).
+    #[command(hide = true)]
+    BenchDispatchWorkers {
+        /// The coordinator's URL.
+        #[arg(long)]
+        coordinator: String,
+        /// Fake workers.
+        #[arg(long)]
+        workers: usize,
+        /// Slots of each.
+        #[arg(long)]
+        slots: u32,
     },
 }
 
@@ -150,6 +179,15 @@ pub struct ExecutionArgs {
     /// seconds (default 60; `[dispatch] drain_timeout_secs`). A second signal exits at once.
     #[arg(long)]
     pub drain_timeout_secs: Option<u64>,
+    /// Serve Prometheus metrics (names `coevo_*`) over HTTP at this address, e.g.
+    /// 0.0.0.0:9464 (scrape `http://ADDR/metrics`).
+    #[arg(long)]
+    pub metrics_listen: Option<String>,
+    /// SQLite's journal: wal (the default for a new database) or delete (use it when the
+    /// database is on NFS, Lustre or another network file system). With --resume, the
+    /// database keeps its own unless this is given.
+    #[arg(long, value_parser = named::<JournalMode>)]
+    pub journal_mode: Option<JournalMode>,
     /// With --listen: serve over TLS with this certificate chain (PEM); workers then dial
     /// https:// and trust it with --tls-ca.
     #[arg(long, requires_all = ["listen", "tls_key"])]
@@ -157,6 +195,17 @@ pub struct ExecutionArgs {
     /// The TLS certificate's private key (PEM).
     #[arg(long, requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+}
+
+/// `coevo status`
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// The study's SQLite database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `coevo run`

@@ -176,7 +176,11 @@ impl Drop for QueueEvaluator {
 fn local_thread(dispatch: &Dispatch, eval: &(dyn Fn(&Job) -> JobOutcome + Send + Sync)) {
     while let Some(leased) = dispatch.lease_local(Duration::from_millis(500)) {
         for l in leased {
-            let outcome = eval(&l.job).and_then(as_on_the_wire);
+            // From the wire form, as a worker gets it (the queue keeps no other copy).
+            let outcome = crate::dispatch::queue::decode_wire(&l.wire)
+                .map_err(|e| JobFailure::new(FailureKind::InvalidJob, e.to_string()))
+                .and_then(|job| eval(&job))
+                .and_then(as_on_the_wire);
             let reported = match outcome {
                 Ok(evaluated) => dispatch.report_result(LOCAL_WORKER, l.id, evaluated),
                 Err(failure) => dispatch.report_failure(LOCAL_WORKER, l.id, l.attempt, failure),

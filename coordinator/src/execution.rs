@@ -15,10 +15,14 @@ use crate::experiment::config::{ConfigError, ExperimentConfig, Preset};
 use crate::experiment::driver::{self, DriveSummary};
 use crate::progress::Progress;
 use crate::shutdown::StopSignal;
-use crate::storage::{Store, StoreError};
+use crate::storage::{JournalMode, Store, StoreError};
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+/// How long a coordinator whose study is complete serves at least, so that the workers
+/// polling or reconnecting then are told (and exit).
+const MIN_LINGER: Duration = Duration::from_secs(2);
 
 /// Why an experiment could not be set up or run.
 #[derive(Debug, thiserror::Error)]
@@ -122,6 +126,10 @@ pub struct ExecutionConfig {
     pub drain_timeout: Duration,
     /// Print nothing but errors.
     pub quiet: bool,
+    /// Serve Prometheus metrics here.
+    pub metrics_listen: Option<SocketAddr>,
+    /// The database's journal (None: WAL for a new database, a resumed one keeps its own).
+    pub journal_mode: Option<JournalMode>,
 }
 
 impl ExecutionConfig {
@@ -133,6 +141,8 @@ impl ExecutionConfig {
             dispatch: DispatchConfig::default(),
             drain_timeout: Duration::from_secs(60),
             quiet: true,
+            journal_mode: None,
+            metrics_listen: None,
         }
     }
 }
@@ -219,27 +229,72 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
             dispatch,
             drain_timeout: Duration::from_secs(drain),
             quiet: a.quiet,
+            journal_mode: a.journal_mode,
+            metrics_listen: a
+                .metrics_listen
+                .as_deref()
+                .map(|addr| {
+                    addr.to_socket_addrs()
+                        .ok()
+                        .and_then(|mut it| it.next())
+                        .ok_or_else(|| {
+                            ExecutionError::Setting(format!(
+                                "--metrics-listen {addr} is not an address (e.g. 0.0.0.0:9464)"
+                            ))
+                        })
+                })
+                .transpose()?,
         })
     }
 }
 
 /// Creates the database of a new experiment from the preset, the `--config` file's
-/// experiment keys and `plan`, or (with `resume`) opens the stored one.
+/// experiment keys and `plan`, or (with `resume`) opens the stored one; in `journal` mode
+/// when given (a new database: WAL otherwise; a resumed one keeps its own), with a warning
+/// when the database is in WAL mode on a network file system.
 pub fn open_experiment(
     config: &ConfigArgs,
     experiment_toml: Option<&str>,
     resume: bool,
     db: &Path,
+    journal: Option<JournalMode>,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<Store, ExecutionError> {
-    if resume {
+    let store = if resume {
         if experiment_toml.is_some() {
             return Err(ExecutionError::Setting(
                 "with --resume the stored configuration is kept: --config may hold only a [dispatch] table".into(),
             ));
         }
-        return Ok(Store::open(db)?);
+        let store = Store::open(db)?;
+        if let Some(mode) = journal {
+            store.set_journal_mode(mode)?;
+        }
+        store
+    } else {
+        create_experiment(config, experiment_toml, db, journal, plan)?
+    };
+    if store
+        .journal_mode()?
+        .eq_ignore_ascii_case(JournalMode::Wal.name())
+        && let Some(fs) = crate::storage::file_system::network_file_system(db)
+    {
+        tracing::warn!(
+            db = %db.display(),
+            file_system = %fs,
+            "the database is on a network file system ({fs}) in WAL mode, which SQLite does not support there: use --journal-mode delete (or a local disk)"
+        );
     }
+    Ok(store)
+}
+
+fn create_experiment(
+    config: &ConfigArgs,
+    experiment_toml: Option<&str>,
+    db: &Path,
+    journal: Option<JournalMode>,
+    plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
+) -> Result<Store, ExecutionError> {
     let preset: Preset = config.preset.parse().map_err(ExecutionError::Setting)?;
     let mut base = match experiment_toml {
         Some(text) => ExperimentConfig::from_toml(preset, text)?,
@@ -250,6 +305,9 @@ pub fn open_experiment(
     }
     let runs = plan(base)?;
     let store = Store::create(db)?;
+    if let Some(mode) = journal {
+        store.set_journal_mode(mode)?;
+    }
     for (repetition, c) in &runs {
         store.add_run(*repetition, c)?;
     }
@@ -297,6 +355,15 @@ pub fn run(
             stop.stop();
         });
     }
+    if let Some(listen) = config.metrics_listen {
+        let exporter = {
+            let _inside = runtime.enter();
+            crate::telemetry::install(listen).map_err(ExecutionError::Server)?
+        };
+        runtime.spawn(exporter);
+        runtime.spawn(crate::telemetry::follow(dispatch.clone()));
+        tracing::info!(%listen, "metrics at http://{listen}/metrics");
+    }
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         config.local_threads,
@@ -328,6 +395,11 @@ pub fn run(
     }
     tracing::info!(%bound, "listening");
     progress.watch_workers(dispatch.clone());
+    runtime.spawn(watch_capacity(
+        dispatch.clone(),
+        bound,
+        config.local_threads == 0,
+    ));
     let (stop_server, server_stopped) = tokio::sync::oneshot::channel::<()>();
     // A server that ends before the drive (it cannot, short of an error) stops the drive
     // with its reason instead of leaving it waiting for workers that cannot connect.
@@ -353,6 +425,29 @@ pub fn run(
         })
     };
     let summary = driver::drive(store, &evaluator, progress);
+    if matches!(&summary, Ok(s) if !s.interrupted) {
+        // The study is done: the workers' next fetch or heartbeat says so, and they exit
+        // (and deregister). Serve a little longer so they hear it: until every worker left,
+        // but at least 2 s (a worker reconnecting now hears it too; a restarted coordinator
+        // of a finished study sends the workers that come back home) and at most two
+        // heartbeats and a long poll (never waiting for a worker kept with --stay).
+        dispatch.complete_study();
+        let linger =
+            (config.dispatch.heartbeat_interval * 2 + Duration::from_secs(3)).max(MIN_LINGER);
+        let dispatch = dispatch.clone();
+        runtime.block_on(async move {
+            let start = tokio::time::Instant::now();
+            loop {
+                let waited = start.elapsed();
+                if waited >= linger
+                    || (waited >= MIN_LINGER && dispatch.status().workers.is_empty())
+                {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        });
+    }
     stop.stop();
     let _ = stop_server.send(());
     // A graceful stop waits for open long polls (2 s); past 5 s the server is dropped.
@@ -375,6 +470,55 @@ pub fn run(
         summary,
         bound: Some(bound),
     })
+}
+
+/// How long without any connected worker (and nothing evaluating) before the coordinator
+/// warns.
+const NO_WORKER_WARNING: Duration = Duration::from_secs(30);
+
+/// Logs, every 30 s at info level, the workers and where the jobs are; warns (every 30 s)
+/// while jobs wait and no worker has been connected for 30 s, when only workers evaluate
+/// (`workers_only`), saying how to start one.
+async fn watch_capacity(dispatch: std::sync::Arc<Dispatch>, bound: SocketAddr, workers_only: bool) {
+    let mut last_seen = tokio::time::Instant::now();
+    let mut last_warn: Option<tokio::time::Instant> = None;
+    let mut last_info = tokio::time::Instant::now();
+    loop {
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        let s = dispatch.status();
+        let now = tokio::time::Instant::now();
+        if !s.workers.is_empty() {
+            last_seen = now;
+        }
+        if now - last_info >= Duration::from_secs(30) {
+            last_info = now;
+            tracing::info!(
+                workers = s.workers.len(),
+                slots = s.workers.iter().map(|w| w.slots).sum::<u32>(),
+                queued = s.jobs.queued,
+                running = s.jobs.running,
+                done = s.jobs.done,
+                failed = s.jobs.failed,
+                "capacity"
+            );
+        }
+        let waiting = s.jobs.queued > 0;
+        if workers_only
+            && waiting
+            && now - last_seen >= NO_WORKER_WARNING
+            && last_warn.is_none_or(|t| now - t >= NO_WORKER_WARNING)
+        {
+            last_warn = Some(now);
+            tracing::warn!(
+                queued = s.jobs.queued,
+                idle_s = (now - last_seen).as_secs(),
+                "no worker has been connected for {} s and {} job(s) wait: start workers with `coevo-worker --coordinator http://HOST:{}` (this machine's address; with the --token-file of this coordinator)",
+                (now - last_seen).as_secs(),
+                s.jobs.queued,
+                bound.port()
+            );
+        }
+    }
 }
 
 #[cfg(test)]

@@ -22,6 +22,8 @@
 //!   service.
 //! * [`storage`]: SQLite, the only code that touches the database.
 //! * [`progress`]: the progress bar or log lines.
+//! * [`telemetry`]: Prometheus metrics (`--metrics-listen`).
+//! * [`status`]: `coevo status`: a study's standing, read-only, while it runs.
 //! * [`export`]: `coevo export individuals`.
 //! * [`replay`]: `coevo replay`: re-simulate a stored individual and check its fitness.
 //! * [`report`]: `coevo report`: the study's analysis as tables, figures and a page.
@@ -46,4 +48,6 @@ pub mod report;
 pub mod robot_eval;
 pub mod robots;
 pub mod shutdown;
+pub mod status;
 pub mod storage;
+pub mod telemetry;

@@ -74,6 +74,19 @@ fn run(cli: Cli) -> Result<()> {
                 Ok(())
             }
         }
+        Command::Status(args) => {
+            let store = Store::open_read_only(&args.db)?;
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            let status = coevo_coordinator::status::read(&store, now)?;
+            if args.json {
+                print_json(&status.to_json())
+            } else {
+                print!("{}", status.to_text());
+                Ok(())
+            }
+        }
         Command::Run(args) => {
             let overrides = |c: &mut ExperimentConfig| {
                 if let Some(q) = args.query {
@@ -153,8 +166,67 @@ fn run(cli: Cli) -> Result<()> {
                 mjcf,
             },
         )?),
-        Command::BenchDispatch { workers, jobs } => {
-            print_json(&coevo_coordinator::bench_dispatch::run(workers, jobs)?)
+        Command::BenchDispatch {
+            workers,
+            slots,
+            jobs,
+            heartbeat_interval_ms,
+            json,
+        } => {
+            use coevo_coordinator::bench_dispatch::{self, BenchDispatchOptions};
+            let dispatch = coevo_coordinator::dispatch::DispatchConfig {
+                heartbeat_interval: std::time::Duration::from_millis(heartbeat_interval_ms),
+                lease_timeout: std::time::Duration::from_millis(
+                    (heartbeat_interval_ms * 6).max(3000),
+                ),
+                ..Default::default()
+            };
+            dispatch.validate().map_err(anyhow::Error::msg)?;
+            let mut workers_command = std::process::Command::new(std::env::current_exe()?);
+            workers_command.arg("bench-dispatch-workers");
+            let report = bench_dispatch::run(
+                &BenchDispatchOptions {
+                    workers,
+                    slots,
+                    jobs,
+                    dispatch,
+                },
+                workers_command,
+            )?;
+            if json {
+                print_json(&report)
+            } else {
+                let f = |k: &str| report[k].as_f64().unwrap_or(f64::NAN);
+                println!(
+                    "{} jobs through {} workers x {} slots in {:.2} s: {:.0} jobs/s; lease latency p50 {:.2} ms, p99 {:.2} ms; {:.0} heartbeats/s; coordinator memory {:.0} MB before the batch, peak {:.0} MB",
+                    report["jobs"],
+                    report["workers_connected"],
+                    slots,
+                    f("seconds"),
+                    f("jobs_per_second"),
+                    f("lease_latency_p50_ms"),
+                    f("lease_latency_p99_ms"),
+                    f("heartbeats_per_second"),
+                    f("rss_before_batch_mb"),
+                    f("peak_rss_mb")
+                );
+                Ok(())
+            }
+        }
+        Command::BenchDispatchWorkers {
+            coordinator,
+            workers,
+            slots,
+        } => {
+            let token = std::env::var("COEVO_BENCH_TOKEN").unwrap_or_default();
+            let line = coevo_coordinator::bench_dispatch::fake_workers::run(
+                &coordinator,
+                &token,
+                workers,
+                slots,
+            )?;
+            println!("{line}");
+            Ok(())
         }
         Command::Bench(args) => {
             let report = bench::run(&bench::BenchOptions {
@@ -197,6 +269,7 @@ fn experiment_command(
         experiment_toml.as_deref(),
         execution.resume,
         db,
+        settings.journal_mode,
         plan,
     )
     .with_context(|| match &config.config {
@@ -320,15 +393,19 @@ fn print_bench(r: &serde_json::Value) {
 
 fn main() {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
+    let logs = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         // Colours only on a terminal: log files, containers and batch systems get plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
+        );
+    if cli.log_format == "json" {
+        logs.json().init();
+    } else {
+        logs.init();
+    }
     if let Err(e) = run(cli) {
         // One line: the error and its causes.
         eprintln!("error: {e:#}");

@@ -101,6 +101,7 @@ impl Progress {
         simulations: u64,
         simulated_seconds: f64,
     ) {
+        crate::telemetry::individual_stored(failed, simulations, simulated_seconds);
         self.done += 1;
         self.failed += u64::from(failed);
         self.simulations += simulations;

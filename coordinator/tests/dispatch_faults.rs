@@ -5,7 +5,7 @@
 //! stop in the middle of a run. Every one gives the export of the plain local run.
 
 use coevo_common::rng::{below, from_u64, uniform};
-use coevo_coordinator::dispatch::queue::PoisonRule;
+use coevo_coordinator::dispatch::queue::{PoisonRule, decode_wire};
 use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, DispatchError, Lease};
 use coevo_coordinator::evaluator::{QueueEvaluator, synthetic};
 use coevo_coordinator::experiment::config::{ExperimentConfig, Preset};
@@ -138,7 +138,7 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
                 std::thread::sleep(timeout * 2);
                 late.fetch_add(1, Ordering::SeqCst);
             }
-            let outcome = eval(&l.job);
+            let outcome = eval(&decode_wire(&l.wire).unwrap());
             let _ = match outcome {
                 Ok(evaluated) => {
                     let twice = uniform(&mut rng) < 0.15;
@@ -158,7 +158,7 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
             // A result for a job forgotten long ago, delivered after all.
             if below(&mut rng, 5) == 0
                 && let Some(f) = forgotten.pop()
-                && let Ok(evaluated) = eval(&f.job)
+                && let Ok(evaluated) = eval(&decode_wire(&f.wire).unwrap())
             {
                 let _ = dispatch.report_result(&id, f.id, evaluated);
             }

@@ -1,5 +1,8 @@
-# The coordinator: one pod with a volume for the database, and a Service the workers dial.
-# A restarted pod resumes the study from its volume (--resume once the database exists).
+# The coordinator: a Job (one pod) that runs the study and ends Completed when it is done, a
+# volume for the database, and a Service the workers dial. A pod that fails or is evicted is
+# started again by the Job and resumes the study from its volume (--resume once the database
+# exists); a study that is already complete ends at once. Delete the Job (and the worker Job)
+# to start another study; the volume keeps the database until its claim is deleted.
 apiVersion: v1
 kind: Service
 metadata:
@@ -12,21 +15,29 @@ spec:
       port: 50051
       targetPort: 50051
 ---
-apiVersion: apps/v1
-kind: StatefulSet
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: coevo-data
+spec:
+  accessModes: ["ReadWriteOnce"]
+  resources:
+    requests:
+      storage: 20Gi
+---
+apiVersion: batch/v1
+kind: Job
 metadata:
   name: coevo-coordinator
 spec:
-  serviceName: coevo-coordinator
-  replicas: 1
-  selector:
-    matchLabels:
-      app: coevo-coordinator
+  # Restarts of a failed coordinator resume the study; after this many it is left failed.
+  backoffLimit: 10
   template:
     metadata:
       labels:
         app: coevo-coordinator
     spec:
+      restartPolicy: OnFailure
       # SIGTERM stops leasing and waits up to --drain-timeout-secs for the results in flight.
       terminationGracePeriodSeconds: 90
       securityContext:
@@ -51,6 +62,18 @@ spec:
           ports:
             - containerPort: 50051
               name: grpc
+          # The coordinator's gRPC health service (on its job port, no token needed).
+          readinessProbe:
+            grpc:
+              port: 50051
+            periodSeconds: 5
+          livenessProbe:
+            grpc:
+              port: 50051
+            # Opening and checking a large database before serving may take a while.
+            initialDelaySeconds: 30
+            periodSeconds: 20
+            failureThreshold: 6
           volumeMounts:
             - name: data
               mountPath: /data
@@ -61,15 +84,13 @@ spec:
             requests:
               cpu: "1"
               memory: 1Gi
+            limits:
+              cpu: "1"
+              memory: 1Gi
       volumes:
+        - name: data
+          persistentVolumeClaim:
+            claimName: coevo-data
         - name: token
           secret:
             secretName: coevo-token
-  volumeClaimTemplates:
-    - metadata:
-        name: data
-      spec:
-        accessModes: ["ReadWriteOnce"]
-        resources:
-          requests:
-            storage: 20Gi

@@ -1,19 +1,22 @@
-# Stateless workers: scale with `kubectl scale deployment coevo-worker --replicas=N`. The
-# grace period is longer than the drain timeout, so a stopped pod finishes its jobs.
-apiVersion: apps/v1
-kind: Deployment
+# Stateless workers, as a work-queue Job: `parallelism` pods run at once (change it with
+# `kubectl patch job coevo-worker -p '{"spec":{"parallelism":N}}'`); each exits 0 when the
+# coordinator says the study is complete, and the Job then ends Completed with the
+# coordinator. A pod that fails is started again. Without --threads a worker runs one slot per
+# CPU of its limit (cgroup cpu.max); requests equal limits, so the slots are the CPUs it gets.
+# The grace period is longer than the drain timeout, so a stopped pod finishes its jobs.
+apiVersion: batch/v1
+kind: Job
 metadata:
   name: coevo-worker
 spec:
-  replicas: 4
-  selector:
-    matchLabels:
-      app: coevo-worker
+  parallelism: 4
+  backoffLimit: 100
   template:
     metadata:
       labels:
         app: coevo-worker
     spec:
+      restartPolicy: OnFailure
       terminationGracePeriodSeconds: 90
       securityContext:
         runAsNonRoot: true
@@ -49,6 +52,9 @@ spec:
               readOnly: true
           resources:
             requests:
+              cpu: "4"
+              memory: 512Mi
+            limits:
               cpu: "4"
               memory: 512Mi
       volumes:

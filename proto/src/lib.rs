@@ -18,6 +18,8 @@ pub mod v1 {
 }
 
 pub mod convert;
+/// Shared, cheaply cloned bytes (a leased job's fields).
+pub use prost::bytes::Bytes;
 pub mod outcome;
 
 /// The protocol version this build speaks (0 means unset on the wire). Version 2: heartbeats

@@ -122,7 +122,7 @@ fn containers(doc: &Value) -> Vec<Value> {
 fn kubernetes_manifests_match_the_binaries_and_the_image() {
     let coordinator = documents("k8s/coordinator.yaml");
     let workers = documents("k8s/workers.yaml");
-    let secret = documents("k8s/secret.yaml");
+    let secret = documents("k8s/secret.example.yaml");
     let dockerfile = read("Dockerfile");
     let runtime = read("Dockerfile.runtime");
     let mut checked = 0;
@@ -132,11 +132,40 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         .iter()
         .find(|d| d["kind"] == "Service")
         .expect("a Service");
+    // A Job: it ends Completed when the study is done (the coordinator then exits 0), and
+    // a failed pod is started again and resumes.
     let set = coordinator
         .iter()
-        .find(|d| d["kind"] == "StatefulSet")
-        .expect("a StatefulSet");
+        .find(|d| d["kind"] == "Job")
+        .expect("the coordinator is a Job");
+    assert_eq!(set["apiVersion"], "batch/v1");
+    assert_eq!(
+        set["spec"]["template"]["spec"]["restartPolicy"],
+        "OnFailure"
+    );
+    assert!(set["spec"]["completions"].is_null() && set["spec"]["parallelism"].is_null());
+    let claim = coordinator
+        .iter()
+        .find(|d| d["kind"] == "PersistentVolumeClaim")
+        .expect("a volume claim for the database");
+    let data = set["spec"]["template"]["spec"]["volumes"]
+        .as_sequence()
+        .unwrap()
+        .iter()
+        .find(|v| v["name"] == "data")
+        .expect("a data volume");
+    assert_eq!(
+        data["persistentVolumeClaim"]["claimName"],
+        claim["metadata"]["name"]
+    );
     let c = &containers(set)[0];
+    // Probes on the coordinator's health service (its job port).
+    for probe in ["readinessProbe", "livenessProbe"] {
+        assert_eq!(
+            c[probe]["grpc"]["port"], c["ports"][0]["containerPort"],
+            "coordinator {probe}"
+        );
+    }
     let lines = command_lines(&strings(&c["command"]), &strings(&c["args"]));
     assert_eq!(lines.len(), 2, "a fresh start and a resume");
     for argv in &lines {
@@ -185,13 +214,49 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         .unwrap()
         .to_string();
     assert_eq!(format!("/secrets/{secret_key}"), "/secrets/token");
+    // The Secret is an example that cannot work by accident: its token is empty, and an
+    // empty token file is refused.
+    assert!(!deploy().join("k8s/secret.yaml").exists());
+    assert_eq!(secret[0]["stringData"]["token"], "");
+    let dir = tempfile::tempdir().unwrap();
+    let empty = dir.path().join("token");
+    std::fs::write(&empty, "").unwrap();
+    let refused = coevo_tests::coevo(&[
+        "run",
+        "--preset",
+        "smoke",
+        "--db",
+        &dir.path().join("x.sqlite").to_string_lossy(),
+        "--listen",
+        "127.0.0.1:0",
+        "--token-file",
+        &empty.to_string_lossy(),
+    ]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("empty"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
     assert_eq!(
         set["spec"]["template"]["spec"]["securityContext"]["runAsUser"],
         10001
     );
 
-    // The workers: flags, the coordinator's address, probes, grace period, user.
+    // The workers: a work-queue Job (pods exit 0 when the study is complete, and the Job
+    // then completes), flags, the coordinator's address, probes, grace period, user, CPU
+    // requests equal to limits (the slots come from the limit).
     let deployment = &workers[0];
+    assert_eq!(deployment["kind"], "Job");
+    assert!(deployment["spec"]["parallelism"].as_u64().unwrap() >= 1);
+    assert!(
+        deployment["spec"]["completions"].is_null(),
+        "work queue: the first pod to finish ends the Job"
+    );
+    assert_eq!(
+        deployment["spec"]["template"]["spec"]["restartPolicy"],
+        "OnFailure"
+    );
     let w = &containers(deployment)[0];
     let argv: Vec<String> = std::iter::once("coevo-worker".to_string())
         .chain(strings(&w["args"]))
@@ -241,6 +306,16 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         10001
     );
 
+    for (name, c) in [("coordinator", c), ("worker", w)] {
+        let r = &c["resources"];
+        assert!(!r["limits"]["cpu"].is_null(), "{name}: a CPU limit");
+        assert_eq!(r["requests"]["cpu"], r["limits"]["cpu"], "{name}: CPU");
+        assert_eq!(
+            r["requests"]["memory"], r["limits"]["memory"],
+            "{name}: memory"
+        );
+    }
+
     // One image, as the images are built.
     for img in [&c["image"], &w["image"]] {
         assert_eq!(img, "coevo:latest");
@@ -281,6 +356,11 @@ fn the_compose_file_matches_the_binaries() {
         .unwrap();
     for argv in &lines {
         checked += check_flags(argv, "compose.yaml coordinator");
+        // `logs -f coordinator` shows the progress lines.
+        assert!(
+            !argv.iter().any(|a| a == "--quiet"),
+            "the compose coordinator must not be --quiet"
+        );
         assert_eq!(port_of(flag_value(argv, "--listen").unwrap()), 50051);
         let drain: u64 = flag_value(argv, "--drain-timeout-secs")
             .expect("--drain-timeout-secs")
@@ -321,4 +401,68 @@ fn the_compose_file_matches_the_binaries() {
         "service_healthy"
     );
     assert!(checked >= 10, "{checked} flags checked");
+}
+
+#[test]
+fn the_build_context_leaves_out_builds_databases_and_the_token() {
+    let ignore = std::fs::read_to_string(deploy().join("../.dockerignore"))
+        .expect("a .dockerignore at the root (the context of deploy/Dockerfile)");
+    let lines: Vec<&str> = ignore.lines().map(str::trim).collect();
+    for needed in [
+        "target/",
+        "*.sqlite",
+        "*.sqlite-wal",
+        "deploy/token",
+        ".git/",
+    ] {
+        assert!(lines.contains(&needed), ".dockerignore lacks {needed}");
+    }
+}
+
+/// The image's health check probes the worker's health port, and the image sets the
+/// variable that makes a worker serve it there however it is started (the README's
+/// `docker run coevo:latest --coordinator ...` gives no --health-listen).
+#[test]
+fn the_image_health_check_works_for_a_worker_started_as_the_readme_does() {
+    for name in ["Dockerfile", "Dockerfile.runtime"] {
+        let text = read(name);
+        assert!(
+            text.contains("ENV COEVO_HEALTH_LISTEN=0.0.0.0:50052"),
+            "{name}: the health port is served by default"
+        );
+        assert!(
+            text.contains("\"--check-health\", \"127.0.0.1:50052\""),
+            "{name}"
+        );
+    }
+    // The variable alone (no flag) serves the health service; liveness answers even before
+    // the coordinator is reached, readiness only once registered.
+    let port = coevo_tests::free_port();
+    let nowhere = coevo_tests::free_port();
+    let mut worker = command("coevo-worker")
+        .args(["--coordinator", &format!("http://127.0.0.1:{nowhere}")])
+        .env("COEVO_HEALTH_LISTEN", format!("127.0.0.1:{port}"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let probe = |liveness: bool| {
+        let mut c = command("coevo-worker");
+        c.args(["--check-health", &format!("127.0.0.1:{port}")]);
+        if liveness {
+            c.arg("--liveness");
+        }
+        c.env_remove("COEVO_HEALTH_LISTEN")
+            .status()
+            .unwrap()
+            .success()
+    };
+    let live = coevo_tests::wait_until(std::time::Duration::from_secs(20), || probe(true));
+    let ready = probe(false);
+    let _ = worker.kill();
+    let _ = worker.wait();
+    assert!(
+        live,
+        "the worker did not serve its health service from the variable"
+    );
+    assert!(!ready, "a worker that reached no coordinator is not ready");
 }

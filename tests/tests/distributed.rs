@@ -22,8 +22,10 @@ fn two_workers_give_the_local_results_even_when_one_is_killed() {
     a.wait().unwrap();
     let status = wait_exit(&mut coordinator, LONG).expect("the run finished");
     assert!(status.success());
-    let _ = b.kill();
-    let _ = b.wait();
+    // The coordinator told the surviving worker that the study is complete: it exits 0.
+    let status = wait_exit(&mut b, Duration::from_secs(20))
+        .expect("the worker exits by itself when the study is complete");
+    assert!(status.success(), "{status:?}");
     let export = export(&db);
     assert_eq!(
         export, reference,
@@ -31,6 +33,45 @@ fn two_workers_give_the_local_results_even_when_one_is_killed() {
     );
     // No individual lost or duplicated.
     assert_eq!(export.lines().count(), 13);
+}
+
+#[test]
+fn workers_exit_0_when_the_study_is_complete_unless_they_stay() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("c.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let url = format!("http://127.0.0.1:{port}");
+    let mut done = start_worker_at(dir.path(), "done", &url, &token, 2);
+    let mut stays = start_worker_with(dir.path(), "stays", &url, &token, 1, &["--stay"]);
+    let status = wait_exit(&mut coordinator, LONG).expect("the run finished");
+    assert!(status.success());
+    let status = wait_exit(&mut done, Duration::from_secs(20))
+        .expect("the worker exits by itself when the study is complete");
+    assert_eq!(status.code(), Some(0));
+    let log = log_of(dir.path(), "done");
+    assert!(log.contains("the study is complete"), "{log}");
+    // A finished database served again (a restarted Kubernetes coordinator): a worker that
+    // joins it is told at once and exits 0 too.
+    let mut late = start_worker_at(dir.path(), "late", &url, &token, 1);
+    let mut again = start_coordinator(&db, port, &token, true);
+    let status = wait_exit(&mut late, Duration::from_secs(30)).expect("the late worker exits");
+    assert_eq!(status.code(), Some(0), "{}", log_of(dir.path(), "late"));
+    assert!(
+        wait_exit(&mut again, LONG)
+            .expect("the resumed coordinator exits")
+            .success()
+    );
+    // --stay: still running, waiting for the next coordinator; SIGTERM ends it with 0.
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(
+        stays.try_wait().unwrap().is_none(),
+        "a --stay worker exited"
+    );
+    terminate(&stays);
+    let status = wait_exit(&mut stays, Duration::from_secs(20)).expect("SIGTERM ends it");
+    assert_eq!(status.code(), Some(0));
 }
 
 #[test]
@@ -509,4 +550,69 @@ fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
         log_of(run.dir.path(), "coordinator")
     );
     assert_eq!(export(&run.db), run.reference);
+}
+
+/// `GET /metrics` over plain HTTP/1.1 (the scrape a Prometheus server makes).
+fn scrape(port: u16) -> Option<String> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+        .ok()?;
+    let mut body = String::new();
+    s.read_to_string(&mut body).ok()?;
+    body.starts_with("HTTP/1.1 200").then_some(body)
+}
+
+#[test]
+fn the_metrics_endpoint_serves_coevo_series_while_a_study_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("m.sqlite");
+    let (port, metrics) = (free_port(), free_port());
+    let mut coordinator = start_coordinator_with(
+        &db,
+        port,
+        &token,
+        false,
+        &["--metrics-listen", &format!("127.0.0.1:{metrics}")],
+    );
+    let mut worker = start_worker(port, &token);
+    assert!(wait_until(LONG, || stored(&db) >= 3), "no progress");
+    // The gauges follow the dispatch once a second.
+    let mut text = String::new();
+    assert!(
+        wait_until(Duration::from_secs(20), || {
+            text = scrape(metrics).unwrap_or_default();
+            text.contains("coevo_workers 1")
+        }),
+        "{text}"
+    );
+    for series in [
+        "coevo_jobs{state=\"queued\"}",
+        "coevo_jobs{state=\"running\"}",
+        "coevo_jobs{state=\"done\"}",
+        "coevo_worker_slots 1",
+        "coevo_individuals_total{outcome=\"ok\"}",
+        "coevo_evaluations_total",
+        "coevo_simulated_seconds_total",
+        "coevo_lease_expiries_total",
+        "# TYPE coevo_evaluations_total counter",
+    ] {
+        assert!(text.contains(series), "{series} missing:\n{text}");
+    }
+    // Every series is ours.
+    let body = text.split("\r\n\r\n").nth(1).expect("a body");
+    for line in body
+        .lines()
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+    {
+        assert!(line.starts_with("coevo_"), "{line}");
+    }
+    assert!(
+        wait_exit(&mut coordinator, LONG)
+            .expect("the run finished")
+            .success()
+    );
+    let _ = wait_exit(&mut worker, Duration::from_secs(20));
 }

@@ -1,13 +1,16 @@
 //! # coevo-worker: a thin shell around `coevo_common::evaluate`
 //!
 //! Connects to a coordinator (with backoff, saying so when it cannot), registers, then runs
-//! `threads` evaluation slots: each fetches one job (long poll), evaluates it on a blocking
-//! thread and delivers the result or the failure, retrying until the coordinator answers.
+//! `threads` evaluation slots until the coordinator's study is complete: one long poll asks
+//! for a job per idle slot; each slot evaluates its job on a blocking thread and delivers the
+//! result or the failure, retrying until the coordinator answers.
 //! Heartbeats list the jobs held, so their leases stay alive. On shutdown (SIGTERM) a
 //! notification drains it: it stops fetching, finishes and reports its jobs (or abandons them
 //! past the drain timeout), deregisters and returns. No science and no SQL here.
 //!
-//! Exit codes of the binary: 0 done or drained, 1 any other error (address, files), 3
+//! Exit codes of the binary: 0 the study is complete (the coordinator said so; `--stay` keeps
+//! the worker waiting for the next one instead) or the worker was drained by a signal, 1 any
+//! other error (address, files), 3
 //! unauthenticated (token), 4 refused (protocol or science version), 5 TLS mismatch (a plain
 //! `http://` dial to a TLS coordinator).
 //!
@@ -15,11 +18,13 @@
 //!
 //! * [`WorkerConfig`] and [`run`]: wiring and the drain (this file).
 //! * [`session`]: the registration, reconnects, fatal refusals and the heartbeat loop.
-//! * [`slot`]: one evaluation slot's fetch-evaluate-report loop.
+//! * [`slot`]: the fetcher (one long poll for every idle slot) and the evaluation slots.
 //! * [`report`]: delivering a report through transport trouble.
 //! * [`tls_probe`]: telling a TLS coordinator dialled over plain http.
 //! * [`health`]: the standard gRPC health service for container probes.
+//! * [`capacity`]: the default slot count (the container's CPU quota).
 
+pub mod capacity;
 pub mod health;
 pub mod report;
 pub mod session;
@@ -45,6 +50,9 @@ pub struct WorkerConfig {
     pub drain_timeout: Duration,
     /// A CA certificate (PEM) to trust for an https:// coordinator.
     pub tls_ca: Option<Vec<u8>>,
+    /// Keep running when the coordinator's study is complete (wait for the next study)
+    /// instead of exiting 0.
+    pub stay: bool,
 }
 
 /// Why the worker stopped with an error.
@@ -92,9 +100,7 @@ pub async fn run(
         tokio::spawn(async move { session.heartbeat_loop().await })
     };
     let mut slots = tokio::task::JoinSet::new();
-    for i in 0..threads {
-        slots.spawn(slot::run(session.clone(), i));
-    }
+    slot::start(&session, threads, &mut slots);
     let all_slots = async {
         while let Some(ended) = slots.join_next().await {
             if let Err(e) = ended {
@@ -105,19 +111,30 @@ pub async fn run(
     tokio::pin!(all_slots);
     let fatal = session.fatal_error();
     tokio::pin!(fatal);
-    tokio::select! {
-        () = &mut shutdown => {}
+    let completed = session.completed();
+    tokio::pin!(completed);
+    // Why the work ends: a signal (drain), the study is complete, or every slot ended by
+    // itself (they only do on a complete study or a drain).
+    let (complete, slots_ended) = tokio::select! {
+        () = &mut shutdown => (false, false),
         e = &mut fatal => {
             heartbeat.abort();
             return Err(e);
         }
-        () = &mut all_slots => {}
+        () = &mut all_slots => (false, true),
+        () = &mut completed => (true, false),
+    };
+    // Drain: stop fetching, let running jobs finish and report, then leave. (A complete
+    // study has nothing running; the same path deregisters.)
+    if !complete && !slots_ended {
+        tracing::info!("draining");
     }
-    // Drain: stop fetching, let running jobs finish and report, then leave.
-    tracing::info!("draining");
     session.start_drain();
     health.set_serving(false).await;
     let drained = tokio::time::timeout(drain_timeout, async {
+        if slots_ended {
+            return Ok(());
+        }
         tokio::select! {
             () = &mut all_slots => Ok(()),
             e = &mut fatal => Err(e),

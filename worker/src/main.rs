@@ -14,7 +14,8 @@ struct Args {
     /// The coordinator's URL, e.g. http://10.0.0.5:50051.
     #[arg(long, required_unless_present = "check_health")]
     coordinator: Option<String>,
-    /// Jobs evaluated at once, one per thread (default: every core).
+    /// Jobs evaluated at once, one per thread (default: the container's CPU quota, cgroup
+    /// `cpu.max`, rounded up; without a quota, every core).
     #[arg(long)]
     threads: Option<usize>,
     /// A file holding the shared token.
@@ -29,29 +30,43 @@ struct Args {
     /// On SIGTERM, how long to let running jobs finish before abandoning them.
     #[arg(long, default_value_t = 60, alias = "drain-timeout")]
     drain_timeout_secs: u64,
-    /// Serve the gRPC health service (grpc.health.v1) here, e.g. 0.0.0.0:50052.
-    #[arg(long)]
+    /// Serve the gRPC health service (grpc.health.v1) here, e.g. 0.0.0.0:50052. The image
+    /// sets COEVO_HEALTH_LISTEN=0.0.0.0:50052, so its health check works however the worker
+    /// is started.
+    #[arg(long, env = "COEVO_HEALTH_LISTEN")]
     health_listen: Option<String>,
     /// Probe mode for containers: ask the health service at this address whether the worker
     /// is ready (exit 0) or not (exit 1), then exit.
     #[arg(long, value_name = "ADDR")]
     check_health: Option<String>,
+    /// When the coordinator's study is complete, keep waiting for the next study (for a
+    /// coordinator that will be started again) instead of exiting 0.
+    #[arg(long)]
+    stay: bool,
+    /// Log lines (stderr) as plain text or as one JSON object per line, for log shippers.
+    #[arg(long, default_value = "text", value_parser = ["text", "json"])]
+    log_format: String,
     /// With --check-health: ask for liveness (the process runs) instead of readiness.
     #[arg(long, requires = "check_health")]
     liveness: bool,
 }
 
 fn main() {
-    tracing_subscriber::fmt()
+    let args = Args::parse();
+    let logs = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         // Colours only on a terminal: log files, containers and batch systems get plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    if let Err(e) = main_inner() {
+        );
+    if args.log_format == "json" {
+        logs.json().init();
+    } else {
+        logs.init();
+    }
+    if let Err(e) = main_inner(args) {
         eprintln!("coevo-worker: error: {e:#}");
         let code = match e.downcast_ref::<WorkerError>() {
             Some(WorkerError::Unauthenticated(_)) => 3,
@@ -63,8 +78,7 @@ fn main() {
     }
 }
 
-fn main_inner() -> Result<()> {
-    let args = Args::parse();
+fn main_inner(args: Args) -> Result<()> {
     let token = match &args.token_file {
         Some(p) => {
             let token = std::fs::read_to_string(p)
@@ -78,10 +92,25 @@ fn main_inner() -> Result<()> {
         }
         None => None,
     };
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    let threads = match args.threads {
+        Some(n) => n.max(1),
+        None => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let (n, source) = coevo_worker::capacity::default_threads(
+                std::path::Path::new("/sys/fs/cgroup"),
+                cores,
+            );
+            match source {
+                coevo_worker::capacity::Source::Quota(file) => {
+                    tracing::info!(threads = n, quota = %file, cores, "threads from the CPU quota");
+                }
+                coevo_worker::capacity::Source::Cores => {
+                    tracing::info!(threads = n, "threads: one per core");
+                }
+            }
+            n
+        }
+    };
     let name = args.name.clone().unwrap_or_else(|| {
         std::fs::read_to_string("/etc/hostname")
             .map(|h| h.trim().to_string())
@@ -124,6 +153,7 @@ fn main_inner() -> Result<()> {
                 }
                 None => None,
             },
+            stay: args.stay,
         };
         let shutdown = async {
             let mut term =

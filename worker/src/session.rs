@@ -88,6 +88,7 @@ pub struct Session {
     pub running: Mutex<BTreeSet<u64>>,
     fatal: watch::Sender<Option<WorkerError>>,
     drain: watch::Sender<bool>,
+    complete: watch::Sender<bool>,
     health: crate::health::Health,
 }
 
@@ -130,6 +131,7 @@ impl Session {
             running: Mutex::new(BTreeSet::new()),
             fatal: watch::channel(None).0,
             drain: watch::channel(false).0,
+            complete: watch::channel(false).0,
             health,
         })
     }
@@ -147,6 +149,26 @@ impl Session {
     /// Starts the drain: slots stop fetching, heartbeats say so.
     pub fn start_drain(&self) {
         self.drain.send_replace(true);
+    }
+
+    /// The coordinator said its study is complete. Unless the worker stays (`--stay`), its
+    /// slots end and the worker exits 0; returns whether it does.
+    pub fn study_complete(&self) -> bool {
+        if self.config.stay {
+            return false;
+        }
+        if !self.complete.send_replace(true) {
+            tracing::info!(coordinator = %self.config.coordinator, "the study is complete: exiting");
+        }
+        true
+    }
+
+    /// Resolves once the study is complete and the worker does not stay.
+    pub async fn completed(&self) {
+        let mut rx = self.complete.subscribe();
+        if rx.wait_for(|c| *c).await.is_err() {
+            std::future::pending::<()>().await;
+        }
     }
 
     /// Whether the worker drains, as a notification.
@@ -307,9 +329,12 @@ impl Session {
                 })
                 .await;
             match sent {
-                Ok(_) => {
+                Ok(answer) => {
                     if let Some(since) = failing_since.take() {
                         tracing::warn!(coordinator = %self.config.coordinator, after_s = since.elapsed().as_secs(), "reached the coordinator again");
+                    }
+                    if answer.into_inner().study_complete && self.study_complete() {
+                        return;
                     }
                 }
                 Err(s) if s.code() == Code::NotFound => {

@@ -1,8 +1,12 @@
-//! One evaluation slot: fetch one job (long poll), evaluate it on a blocking thread, deliver
-//! the report, again, until the worker drains. A transient error never ends a slot: it waits
-//! with backoff and tries again (a forgotten registration is made again first). While a job
-//! is held (running, or its report not yet delivered) it is listed in the heartbeats, so its
-//! lease stays alive.
+//! The worker's evaluation slots and the one fetcher that feeds them. The fetcher long-polls
+//! for as many jobs as there are idle slots, in one call (a 32-thread worker keeps one poll
+//! open, not 32: a thousand such workers cost a coordinator 1,000 polls, not 32,000), and
+//! hands each job to an idle slot, which evaluates it on a blocking thread and delivers the
+//! report. A transient error never ends the fetcher: it waits with backoff and tries again (a
+//! forgotten registration is made again first). While a job is held (running, or its report
+//! not yet delivered) it is listed in the heartbeats, so its lease stays alive. The fetcher
+//! ends when the worker drains or the coordinator says its study is complete; each slot then
+//! finishes its job and ends.
 
 use crate::report::{Delivery, deliver};
 use crate::session::{Session, fatal};
@@ -12,32 +16,74 @@ use coevo_proto::v1::{FetchJobsRequest, LeasedJob, ReportResultRequest, report_r
 use coevo_proto::{RESULT_FORMAT, convert};
 use std::sync::Arc;
 use std::time::Duration;
+use tokio::sync::{Mutex, OwnedSemaphorePermit, Semaphore, mpsc};
 use tonic::Code;
 
-/// Runs slot number `slot` until the worker drains (or a fatal refusal).
-pub async fn run(session: Arc<Session>, slot: usize) {
+/// A job for a slot, with the idle-slot permit it holds until the slot is done with it.
+type Handed = (LeasedJob, OwnedSemaphorePermit);
+
+/// Starts the fetcher and `threads` slots in `tasks`; they end together (see the module).
+pub fn start(session: &Arc<Session>, threads: usize, tasks: &mut tokio::task::JoinSet<()>) {
+    let idle = Arc::new(Semaphore::new(threads));
+    let (hand, jobs) = mpsc::channel::<Handed>(threads);
+    let jobs = Arc::new(Mutex::new(jobs));
+    tasks.spawn(fetch(session.clone(), idle, hand));
+    for slot in 0..threads {
+        tasks.spawn(run(session.clone(), jobs.clone(), slot));
+    }
+}
+
+/// The fetcher: while a slot is idle, asks for as many jobs as slots are idle.
+async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<Handed>) {
     let mut draining = session.draining();
     let mut backoff = Duration::from_millis(100);
     loop {
+        // Wait for an idle slot (or the drain), then take every idle slot there is.
+        let first = tokio::select! {
+            p = idle.clone().acquire_owned() => match p {
+                Ok(p) => p,
+                Err(_) => return,
+            },
+            _ = draining.wait_for(|d| *d) => return,
+        };
+        let mut permits = vec![first];
+        while let Ok(p) = idle.clone().try_acquire_owned() {
+            permits.push(p);
+        }
         // Also gives up waiting for a connection when the drain starts.
         let Ok(mut r) = session.current(true).await else {
             return;
         };
         let fetch = r.client.fetch_jobs(FetchJobsRequest {
             worker_id: r.worker_id.clone(),
-            free_slots: 1,
+            free_slots: permits.len() as u32,
             wait_ms: 2000,
         });
-        // Not cancelled by a drain: an answer on its way may hold a lease, which is this
-        // worker's job to finish (a draining worker is leased nothing more, so the poll ends
+        // Not cancelled by a drain: an answer on its way may hold leases, which are this
+        // worker's jobs to finish (a draining worker is leased nothing more, so the poll ends
         // within its 2 s).
         let answer = fetch.await;
         let jobs = match answer {
             Ok(a) => {
                 backoff = Duration::from_millis(100);
-                a.into_inner().jobs
+                let a = a.into_inner();
+                // A complete study leases nothing; the worker ends unless it stays.
+                if a.study_complete && a.jobs.is_empty() {
+                    if session.study_complete() {
+                        return;
+                    }
+                    // --stay: ask again now and then (a complete study answers at once).
+                    drop(permits);
+                    tokio::select! {
+                        () = tokio::time::sleep(Duration::from_secs(2)) => {}
+                        _ = draining.wait_for(|d| *d) => return,
+                    }
+                    continue;
+                }
+                a.jobs
             }
             Err(s) => {
+                drop(permits);
                 if let Some(f) = fatal(&s) {
                     session.set_fatal(&f);
                     return;
@@ -55,9 +101,33 @@ pub async fn run(session: Arc<Session>, slot: usize) {
                 continue;
             }
         };
-        tracing::debug!(jobs = jobs.len(), "fetched");
-        for leased in jobs {
-            if run_job(&session, leased, slot).await == Delivery::Fatal {
+        tracing::debug!(jobs = jobs.len(), asked = permits.len(), "fetched");
+        // Held from now (before a slot starts on it): its lease is renewed meanwhile.
+        for j in &jobs {
+            session
+                .running
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(j.job_id);
+        }
+        // Each job takes an idle slot's permit; the permits left over free their slots. (The
+        // coordinator never leases more than asked; one that did would see the extra jobs'
+        // leases lapse, as they are not held.)
+        let mut permits = permits.into_iter();
+        for job in jobs {
+            let Some(permit) = permits.next() else {
+                tracing::error!(
+                    job = job.job_id,
+                    "leased more jobs than asked for: left to expire"
+                );
+                session
+                    .running
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .remove(&job.job_id);
+                continue;
+            };
+            if hand.send((job, permit)).await.is_err() {
                 return;
             }
         }
@@ -67,14 +137,25 @@ pub async fn run(session: Arc<Session>, slot: usize) {
     }
 }
 
+/// Slot number `slot`: evaluates the jobs it is handed until the fetcher ends (or a fatal
+/// refusal).
+async fn run(session: Arc<Session>, jobs: Arc<Mutex<mpsc::Receiver<Handed>>>, slot: usize) {
+    loop {
+        let next = jobs.lock().await.recv().await;
+        let Some((leased, permit)) = next else {
+            return;
+        };
+        let delivered = run_job(&session, leased, slot).await;
+        drop(permit);
+        if delivered == Delivery::Fatal {
+            return;
+        }
+    }
+}
+
 /// Evaluates one leased job and delivers its report; the job is listed as held meanwhile.
 async fn run_job(session: &Session, leased: LeasedJob, slot: usize) -> Delivery {
     let id = leased.job_id;
-    session
-        .running
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .insert(id);
     let (outcome, cpu_seconds) = evaluate_leased(&leased).await;
     let request = ReportResultRequest {
         worker_id: String::new(),

@@ -16,7 +16,7 @@ pub mod service;
 use coevo_common::evaluate::Job;
 use coevo_proto::convert;
 use coevo_proto::outcome::{Evaluated, JobFailure, JobOutcome};
-use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome};
+use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome, WireJob};
 pub use queue::{JobId, Lease, WorkerId};
 use registry::WorkerRegistry;
 pub use registry::{LOCAL_WORKER, WorkerSummary};
@@ -171,6 +171,8 @@ struct Inner {
     batches: u64,
     stopping: bool,
     closed: bool,
+    /// Every run of the study is done: workers are told so and exit.
+    complete: bool,
     mismatches: u64,
     stalls: u64,
 }
@@ -184,7 +186,7 @@ pub struct Dispatch {
 }
 
 /// The id of a job: a digest of its run, individual and wire bytes (see [`queue::JobId`]).
-pub fn job_id(run: i64, individual: u64, wire: &(Vec<u8>, Vec<u8>)) -> JobId {
+pub fn job_id(run: i64, individual: u64, wire: &WireJob) -> JobId {
     convert::digest(&[
         &run.to_le_bytes(),
         &individual.to_le_bytes(),
@@ -198,15 +200,16 @@ pub fn result_digest(evaluated: &Evaluated) -> u64 {
     convert::digest(&[&convert::encode_result(&evaluated.result)])
 }
 
-/// One job of a batch, with the run and individual it belongs to (they make its id).
-#[derive(Debug, Clone)]
-pub struct BatchJob {
+/// One job of a batch, with the run and individual it belongs to (they make its id). The job
+/// is borrowed from the driver's candidates: the queue keeps only its wire form.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchJob<'a> {
     /// The run's id in the database.
     pub run: i64,
     /// The individual's id within the run.
     pub individual: u64,
     /// The job.
-    pub job: Job,
+    pub job: &'a Job,
 }
 
 impl Dispatch {
@@ -225,6 +228,7 @@ impl Dispatch {
                 batches: 0,
                 stopping: false,
                 closed: false,
+                complete: false,
                 mismatches: 0,
                 stalls: 0,
             }),
@@ -260,13 +264,9 @@ impl Dispatch {
             .iter()
             .enumerate()
             .map(|(index, b)| {
-                let wire = Arc::new(convert::encode_job(&b.job));
-                QueuedJob {
-                    id: job_id(b.run, b.individual, &wire),
-                    index,
-                    job: Arc::new(b.job.clone()),
-                    wire,
-                }
+                let (json, brain) = convert::encode_job(b.job);
+                let wire: WireJob = (json.into(), brain.into());
+                QueuedJob::new(job_id(b.run, b.individual, &wire), index, wire)
             })
             .collect();
         let mut g = self.lock();
@@ -289,6 +289,21 @@ impl Dispatch {
     pub fn stop_leasing(&self) {
         self.lock().stopping = true;
         self.wake();
+    }
+
+    /// The study is done: nothing will ever be leased again. Fetches and heartbeats say so
+    /// from now on (workers exit on it unless told to stay), and open long polls answer now.
+    pub fn complete_study(&self) {
+        let mut g = self.lock();
+        g.complete = true;
+        g.stopping = true;
+        drop(g);
+        self.wake();
+    }
+
+    /// Whether the study is done (see [`Dispatch::complete_study`]).
+    pub fn study_complete(&self) -> bool {
+        self.lock().complete
     }
 
     /// Whether leasing stopped.
@@ -523,6 +538,7 @@ impl Dispatch {
             .ok_or(DispatchError::UnknownJob(job))?;
         Ok(match outcome {
             FailureOutcome::Requeued => {
+                crate::telemetry::retried();
                 drop(g);
                 self.wake();
                 ReportAck::yes()

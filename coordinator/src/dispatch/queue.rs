@@ -19,7 +19,6 @@
 use coevo_common::evaluate::Job;
 use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
 use std::collections::{HashMap, VecDeque};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A job's id on the wire: a digest of the job's run, individual and bytes, so it is the same
@@ -29,20 +28,37 @@ pub type JobId = u64;
 /// A registered worker's id.
 pub type WorkerId = String;
 
-/// The wire form of a job: its JSON without the brain, and the brain's bytes.
-pub type WireJob = Arc<(Vec<u8>, Vec<u8>)>;
+/// The wire form of a job: its JSON without the brain, and the brain's bytes; shared (a
+/// lease, and the answer that carries it, hold the same bytes: one copy per job).
+pub type WireJob = (coevo_proto::Bytes, coevo_proto::Bytes);
 
-/// One job to queue: its id, its index in the batch, the job and its wire form.
+/// One job to queue: its id, its index in the batch and its wire form (the only copy the
+/// queue keeps: the job is decoded from it where needed).
 #[derive(Debug, Clone)]
 pub struct QueuedJob {
     /// The id.
     pub id: JobId,
     /// Its index in the driver's batch.
     pub index: usize,
-    /// The job.
-    pub job: Arc<Job>,
     /// Its wire form.
     pub wire: WireJob,
+}
+
+impl QueuedJob {
+    /// Queues `job` as `id`, number `index` of its batch.
+    pub fn new(id: JobId, index: usize, wire: WireJob) -> QueuedJob {
+        QueuedJob { id, index, wire }
+    }
+
+    /// The job, decoded from its wire form (which was encoded from a valid job).
+    pub fn job(&self) -> Result<Job, coevo_proto::convert::WireError> {
+        decode_wire(&self.wire)
+    }
+}
+
+/// A job from its wire form.
+pub fn decode_wire(wire: &WireJob) -> Result<Job, coevo_proto::convert::WireError> {
+    coevo_proto::convert::decode_job(coevo_proto::JOB_FORMAT, &wire.0, &wire.1)
 }
 
 /// When a job is given up as poison.
@@ -117,10 +133,8 @@ pub struct Lease {
     pub id: JobId,
     /// Which lease of the job this is (1 first).
     pub attempt: u32,
-    /// The job as it travels.
+    /// The job as it travels (the coordinator's own threads decode it from here).
     pub wire: WireJob,
-    /// The job itself (for the coordinator's own threads).
-    pub job: Arc<Job>,
 }
 
 /// What a delivered result did.
@@ -306,7 +320,6 @@ impl JobQueue {
             id,
             attempt: e.leases,
             wire: e.queued.wire.clone(),
-            job: e.queued.job.clone(),
         }
     }
 
@@ -430,7 +443,14 @@ impl JobQueue {
                 identical: false,
             }),
             JobState::Queued | JobState::Running { .. } => {
-                evaluated.result.restore_learned_brain(&e.queued.job.brain);
+                // The Lamarckian write-back needs the inherited brain: from the wire bytes.
+                match coevo_common::genotype::brain::BrainGenotype::from_le_bytes(&e.queued.wire.1)
+                {
+                    Ok(brain) => evaluated.result.restore_learned_brain(&brain),
+                    Err(m) => {
+                        tracing::error!(job = id, error = %m, "a queued brain does not decode")
+                    }
+                }
                 e.state = JobState::Done {
                     worker: worker.to_string(),
                     digest,
@@ -551,18 +571,14 @@ mod tests {
         let (candidates, _) =
             crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
         let job = candidates[seed as usize % candidates.len()].job.clone();
-        QueuedJob {
-            id: seed,
-            index: seed as usize,
-            wire: Arc::new(coevo_proto::convert::encode_job(&job)),
-            job: Arc::new(job),
-        }
+        let (json, brain) = coevo_proto::convert::encode_job(&job);
+        QueuedJob::new(seed, seed as usize, (json.into(), brain.into()))
     }
 
     fn evaluated(q: &JobQueue, id: JobId) -> Evaluated {
         let e = &q.entries[&id];
         Evaluated {
-            result: placeholder(&e.queued.job),
+            result: placeholder(&e.queued.job().unwrap()),
             cpu_seconds: 1.0,
         }
     }

@@ -62,9 +62,9 @@ fn check_worker_id(id: &str) -> Result<(), Status> {
     check_name("worker_id", id)
 }
 
-#[tonic::async_trait]
-impl Coordinator for CoordinatorService {
-    async fn register(
+/// The calls' handlers; [`Coordinator`] wraps each to count its refusals.
+impl CoordinatorService {
+    async fn handle_register(
         &self,
         req: Request<RegisterRequest>,
     ) -> Result<Response<RegisterResponse>, Status> {
@@ -90,7 +90,7 @@ impl Coordinator for CoordinatorService {
         }))
     }
 
-    async fn fetch_jobs(
+    async fn handle_fetch_jobs(
         &self,
         req: Request<FetchJobsRequest>,
     ) -> Result<Response<FetchJobsResponse>, Status> {
@@ -109,25 +109,28 @@ impl Coordinator for CoordinatorService {
             notified.as_mut().enable();
             let jobs = self.dispatch.lease(&r.worker_id, r.free_slots as usize)?;
             let now = Instant::now();
-            if !jobs.is_empty() || now >= deadline {
+            let study_complete = self.dispatch.study_complete();
+            if !jobs.is_empty() || now >= deadline || study_complete {
                 return Ok(Response::new(FetchJobsResponse {
                     jobs: jobs
                         .into_iter()
                         .map(|l| LeasedJob {
                             job_id: l.id,
                             attempt: l.attempt,
+                            // Shared with the queue: no copy of the job per lease.
                             job: l.wire.0.clone(),
                             job_format: JOB_FORMAT,
                             brain: l.wire.1.clone(),
                         })
                         .collect(),
+                    study_complete,
                 }));
             }
             let _ = tokio::time::timeout(deadline - now, notified).await;
         }
     }
 
-    async fn report_result(
+    async fn handle_report_result(
         &self,
         req: Request<ReportResultRequest>,
     ) -> Result<Response<ReportResultResponse>, Status> {
@@ -192,7 +195,7 @@ impl Coordinator for CoordinatorService {
         }))
     }
 
-    async fn heartbeat(
+    async fn handle_heartbeat(
         &self,
         req: Request<HeartbeatRequest>,
     ) -> Result<Response<HeartbeatResponse>, Status> {
@@ -216,10 +219,12 @@ impl Coordinator for CoordinatorService {
         }
         self.dispatch
             .heartbeat(&r.worker_id, draining, &r.running_jobs)?;
-        Ok(Response::new(HeartbeatResponse {}))
+        Ok(Response::new(HeartbeatResponse {
+            study_complete: self.dispatch.study_complete(),
+        }))
     }
 
-    async fn deregister(
+    async fn handle_deregister(
         &self,
         req: Request<DeregisterRequest>,
     ) -> Result<Response<DeregisterResponse>, Status> {
@@ -228,6 +233,54 @@ impl Coordinator for CoordinatorService {
         self.dispatch.deregister(&r.worker_id)?;
         tracing::info!(id = %r.worker_id, "worker deregistered");
         Ok(Response::new(DeregisterResponse {}))
+    }
+}
+
+/// A refused request is counted (`coevo_refusals_total{rpc}`) and returned as it is.
+fn counted<T>(rpc: &'static str, answer: Result<T, Status>) -> Result<T, Status> {
+    if let Err(s) = &answer
+        && s.code() != tonic::Code::Unavailable
+    {
+        crate::telemetry::refused(rpc);
+    }
+    answer
+}
+
+#[tonic::async_trait]
+impl Coordinator for CoordinatorService {
+    async fn register(
+        &self,
+        req: Request<RegisterRequest>,
+    ) -> Result<Response<RegisterResponse>, Status> {
+        counted("register", self.handle_register(req).await)
+    }
+
+    async fn fetch_jobs(
+        &self,
+        req: Request<FetchJobsRequest>,
+    ) -> Result<Response<FetchJobsResponse>, Status> {
+        counted("fetch_jobs", self.handle_fetch_jobs(req).await)
+    }
+
+    async fn report_result(
+        &self,
+        req: Request<ReportResultRequest>,
+    ) -> Result<Response<ReportResultResponse>, Status> {
+        counted("report_result", self.handle_report_result(req).await)
+    }
+
+    async fn heartbeat(
+        &self,
+        req: Request<HeartbeatRequest>,
+    ) -> Result<Response<HeartbeatResponse>, Status> {
+        counted("heartbeat", self.handle_heartbeat(req).await)
+    }
+
+    async fn deregister(
+        &self,
+        req: Request<DeregisterRequest>,
+    ) -> Result<Response<DeregisterResponse>, Status> {
+        counted("deregister", self.handle_deregister(req).await)
     }
 }
 

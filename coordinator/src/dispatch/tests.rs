@@ -7,16 +7,18 @@ use coevo_proto::outcome::FailureKind;
 
 const V: (u32, u32) = (coevo_proto::PROTOCOL_VERSION, coevo_common::SCIENCE_VERSION);
 
-fn batch(n: usize) -> Vec<BatchJob> {
+fn batch(n: usize) -> Vec<BatchJob<'static>> {
     let (candidates, _) =
         crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
+    // The batch borrows its jobs; a test's few candidates live as long as the process.
+    let candidates: &'static [_] = Vec::leak(candidates);
     candidates
         .iter()
         .take(n)
         .map(|c| BatchJob {
             run: 1,
             individual: c.id,
-            job: c.job.clone(),
+            job: &c.job,
         })
         .collect()
 }
@@ -30,7 +32,7 @@ fn quick() -> DispatchConfig {
 }
 
 fn eval(l: &Lease) -> Evaluated {
-    synthetic(0)(&l.job).unwrap()
+    synthetic(0)(&queue::decode_wire(&l.wire).unwrap()).unwrap()
 }
 
 #[test]
@@ -47,7 +49,8 @@ fn versions_are_checked_and_named() {
 #[test]
 fn job_ids_are_stable_and_separate_runs() {
     let b = batch(2);
-    let w = coevo_proto::convert::encode_job(&b[0].job);
+    let (json, brain) = coevo_proto::convert::encode_job(b[0].job);
+    let w: WireJob = (json.into(), brain.into());
     assert_eq!(job_id(1, 0, &w), job_id(1, 0, &w));
     assert_ne!(
         job_id(1, 0, &w),

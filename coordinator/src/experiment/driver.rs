@@ -150,16 +150,19 @@ pub fn drive<V: Evaluator>(
                     jobs.push(BatchJob {
                         run: states[rr.state].record.run_id,
                         individual: c.id,
-                        job: c.job.clone(),
+                        job: &c.job,
                     });
                 }
             }
         }
         overhead += setup.elapsed();
+        // The batch borrows the candidates' jobs; what is stored comes back here and goes
+        // into the round after the batch.
+        let mut finished: Vec<Option<Individual>> = vec![None; pending.len()];
         let end = evaluator.evaluate(&jobs, &mut |j, outcome| {
             let stored_at = Instant::now();
             let (r, k) = pending[j];
-            let rr = &mut round[r];
+            let rr = &round[r];
             let c = &rr.candidates[k];
             let (result, error, cpu_seconds) = match outcome {
                 Ok(e) => (e.result, None, Some(e.cpu_seconds)),
@@ -187,10 +190,17 @@ pub fn drive<V: Evaluator>(
                 ind.result.simulations,
                 ind.result.simulations as f64 * c.job.config.task.sim_seconds,
             );
-            rr.done[k] = Some(ind);
+            finished[j] = Some(ind);
             overhead += stored_at.elapsed();
             Ok(())
         })?;
+        drop(jobs);
+        for (j, ind) in finished.into_iter().enumerate() {
+            if let Some(ind) = ind {
+                let (r, k) = pending[j];
+                round[r].done[k] = Some(ind);
+            }
+        }
         if let BatchEnd::Stopped { drained, abandoned } = end {
             // The round is incomplete: what was stored stays, selection waits for --resume.
             tracing::warn!(

@@ -50,6 +50,9 @@ const MIGRATIONS: &[&str] = &[
      );",
     // 1 -> 2: the CPU seconds of each evaluation (NULL where not recorded).
     "ALTER TABLE individuals ADD COLUMN cpu_seconds REAL;",
+    // 2 -> 3: when each individual was stored (Unix seconds; NULL before), for `coevo
+    // status`'s throughput and ETA. Bookkeeping only: never exported, never part of a result.
+    "ALTER TABLE individuals ADD COLUMN stored_at REAL;",
 ];
 
 /// The schema version this build writes.
@@ -71,7 +74,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_version_1_database_gains_the_cpu_column_and_keeps_its_rows() {
+    fn a_version_1_database_gains_the_new_columns_and_keeps_its_rows() {
         let mut conn = Connection::open_in_memory().unwrap();
         conn.execute_batch(MIGRATIONS[0]).unwrap();
         conn.pragma_update(None, "user_version", 1).unwrap();
@@ -85,13 +88,13 @@ mod tests {
             .query_row("PRAGMA user_version", [], |r| r.get(0))
             .unwrap();
         assert_eq!(version, SCHEMA_VERSION);
-        assert_eq!(SCHEMA_VERSION, 2);
+        assert_eq!(SCHEMA_VERSION, 3);
         let runs: i64 = conn
             .query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0))
             .unwrap();
         assert_eq!(runs, 1);
-        // The new column exists and reads NULL for old rows.
-        conn.execute_batch("SELECT cpu_seconds FROM individuals")
+        // The new columns exist and read NULL for old rows.
+        conn.execute_batch("SELECT cpu_seconds, stored_at FROM individuals")
             .unwrap();
     }
 }

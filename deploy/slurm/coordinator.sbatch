@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The coevo coordinator as a SLURM job: it runs the study, serves jobs to the worker array
+# (workers.sbatch) and stores everything in one SQLite file on the shared file system.
+#
+#   sbatch deploy/slurm/coordinator.sbatch           # then: sbatch deploy/slurm/workers.sbatch
+#
+# Settings (environment variables; sbatch passes the submitting shell's environment):
+#   COEVO_DIR         shared directory for the database, token and address (default ~/coevo-study)
+#   COEVO_STUDY_ARGS  the study, for a new database (default: --preset paper --runs 10 --seed 1)
+#   COEVO_PORT        the port workers dial (default 50051)
+#   COEVO_JOURNAL     SQLite journal mode: delete (default here: safe on NFS and Lustre) or wal
+#                     (only when COEVO_DIR is on a local disk)
+#   COEVO_BIN         directory holding coevo and coevo-worker (default: found on PATH)
+#
+# The token is made once (COEVO_DIR/token, readable only by you) and the address is handed to
+# the workers through COEVO_DIR/coordinator.url. Resubmitting the script resumes the study from
+# its database (also after the wall-time limit: --signal sends SIGTERM 120 s before it, the
+# coordinator stores the results in flight and exits 0). When the study is complete the
+# coordinator exits 0 and tells its workers, which exit 0 too.
+#
+#SBATCH --job-name=coevo-coordinator
+#SBATCH --nodes=1
+#SBATCH --ntasks=1
+#SBATCH --cpus-per-task=2
+#SBATCH --mem=4G
+#SBATCH --time=7-00:00:00
+#SBATCH --signal=B:TERM@120
+set -euo pipefail
+dir=${COEVO_DIR:-$HOME/coevo-study}
+port=${COEVO_PORT:-50051}
+journal=${COEVO_JOURNAL:-delete}
+bin=${COEVO_BIN:+$COEVO_BIN/}
+read -r -a study <<<"${COEVO_STUDY_ARGS:---preset paper --runs 10 --seed 1}"
+mkdir -p "$dir"
+token=$dir/token
+if [ ! -s "$token" ]; then
+  (umask 077 && head -c 24 /dev/urandom | base64 >"$token.tmp" && mv "$token.tmp" "$token")
+fi
+host=${SLURMD_NODENAME:-$(hostname)}
+# Written before the coordinator listens: workers retry until it does.
+echo "http://$host:$port" >"$dir/coordinator.url.tmp"
+mv "$dir/coordinator.url.tmp" "$dir/coordinator.url"
+db=$dir/study.sqlite
+if [ -s "$db" ]; then
+  args=(study --resume --db "$db")
+else
+  args=(study "${study[@]}" --db "$db")
+fi
+args+=(--listen "0.0.0.0:$port" --local-threads 0 --token-file "$token"
+  --journal-mode "$journal" --drain-timeout-secs 60)
+echo "coevo coordinator (SLURM job ${SLURM_JOB_ID:-none}) on $host: ${bin}coevo ${args[*]}"
+exec "${bin}coevo" "${args[@]}"
