@@ -118,25 +118,27 @@ pub fn run(
     // instead of leaving it waiting for results that cannot come.
     let child = std::sync::Arc::new(std::sync::Mutex::new(child));
     let batch_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    {
-        let (child, batch_done) = (child.clone(), batch_done.clone());
+    let halt = StopSignal::new();
+    let watchdog = {
+        let (child, batch_done, halt) = (child.clone(), batch_done.clone(), halt.clone());
         std::thread::spawn(move || {
             while !batch_done.load(std::sync::atomic::Ordering::SeqCst) {
                 let exited = child.lock().map(|mut c| c.try_wait()).ok();
                 if let Some(Ok(Some(status))) = exited {
-                    eprintln!("error: the fake workers exited during the batch ({status})");
-                    std::process::exit(1);
+                    halt.stop();
+                    return Some(status);
                 }
                 std::thread::sleep(Duration::from_millis(100));
             }
-        });
-    }
+            None
+        })
+    };
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         0,
         crate::evaluator::science(),
-        StopSignal::new(),
-        Duration::from_secs(60),
+        halt,
+        Duration::from_secs(1),
     );
     let start = Instant::now();
     let mut stored = 0usize;
@@ -161,6 +163,11 @@ pub fn run(
     })?;
     let seconds = start.elapsed().as_secs_f64();
     batch_done.store(true, std::sync::atomic::Ordering::SeqCst);
+    if let Ok(Some(status)) = watchdog.join() {
+        anyhow::bail!(
+            "the fake workers exited during the batch ({status}); see their errors above"
+        );
+    }
     let (peak_mb, _) = resident_mb();
     // The batch is done: the fake workers are told, print their figures and exit.
     dispatch.complete_study();
@@ -345,7 +352,9 @@ pub mod fake_workers {
         let idle = Arc::new(tokio::sync::Semaphore::new(slots as usize));
         loop {
             let mut permits = vec![idle.clone().acquire_owned().await?];
-            while let Ok(p) = idle.clone().try_acquire_owned() {
+            while permits.len() < 64
+                && let Ok(p) = idle.clone().try_acquire_owned()
+            {
                 permits.push(p);
             }
             let asked = Instant::now();

@@ -179,6 +179,10 @@ pub struct ExecutionArgs {
     /// seconds (default 60; `[dispatch] drain_timeout_secs`). A second signal exits at once.
     #[arg(long)]
     pub drain_timeout_secs: Option<u64>,
+    /// The exit status after a signal stopped the experiment before it was complete (default
+    /// 0; the Kubernetes manifests use 75 so that the Job starts the pod again and it resumes).
+    #[arg(long, default_value_t = 0)]
+    pub exit_code_on_stop: u8,
     /// Serve Prometheus metrics (names `coevo_*`) over HTTP at this address, e.g.
     /// 0.0.0.0:9464 (scrape `http://ADDR/metrics`).
     #[arg(long)]

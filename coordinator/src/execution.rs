@@ -55,6 +55,9 @@ pub enum ExecutionError {
         /// Why.
         source: std::io::Error,
     },
+    /// The metrics endpoint.
+    #[error(transparent)]
+    Metrics(#[from] crate::telemetry::MetricsError),
     /// The async runtime or the server failed.
     #[error("the coordinator's server: {0}")]
     Server(String),
@@ -304,10 +307,7 @@ fn create_experiment(
         base.seed = seed;
     }
     let runs = plan(base)?;
-    let store = Store::create(db)?;
-    if let Some(mode) = journal {
-        store.set_journal_mode(mode)?;
-    }
+    let store = Store::create_with(db, journal.unwrap_or_default())?;
     for (repetition, c) in &runs {
         store.add_run(*repetition, c)?;
     }
@@ -358,7 +358,7 @@ pub fn run(
     if let Some(listen) = config.metrics_listen {
         let exporter = {
             let _inside = runtime.enter();
-            crate::telemetry::install(listen).map_err(ExecutionError::Server)?
+            crate::telemetry::install(listen)?
         };
         runtime.spawn(exporter);
         runtime.spawn(crate::telemetry::follow(dispatch.clone()));

@@ -297,6 +297,9 @@ fn experiment_command(
             "stopped: {} individuals stored by this session ({} failed; {} of them in flight at the stop, {} abandoned past the drain timeout), the database is closed and consistent; continue with: {resume} (plus your other flags)",
             summary.evaluated, summary.failed, summary.drained, summary.abandoned
         );
+        if execution.exit_code_on_stop != 0 {
+            std::process::exit(i32::from(execution.exit_code_on_stop));
+        }
         return Ok(());
     }
     if !execution.quiet {

@@ -24,17 +24,30 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// Why the metrics endpoint could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[error("--metrics-listen {addr}: {message}")]
+pub struct MetricsError {
+    /// The address asked for.
+    pub addr: SocketAddr,
+    /// Why (the port is taken; a recorder is installed already in this process).
+    pub message: String,
+}
+
 /// Installs the process's Prometheus recorder and returns the exporter's server, to be
-/// spawned on the coordinator's runtime (must be called inside it).
+/// spawned on the coordinator's runtime (must be called inside it). Once per process.
 pub fn install(
     listen: SocketAddr,
-) -> Result<impl std::future::Future<Output = ()> + Send + 'static, String> {
+) -> Result<impl std::future::Future<Output = ()> + Send + 'static, MetricsError> {
+    let failed = |message: String| MetricsError {
+        addr: listen,
+        message,
+    };
     let (recorder, exporter) = metrics_exporter_prometheus::PrometheusBuilder::new()
         .with_http_listener(listen)
         .build()
-        .map_err(|e| format!("--metrics-listen {listen}: {e}"))?;
-    metrics::set_global_recorder(recorder)
-        .map_err(|e| format!("--metrics-listen {listen}: {e}"))?;
+        .map_err(|e| failed(e.to_string()))?;
+    metrics::set_global_recorder(recorder).map_err(|e| failed(e.to_string()))?;
     describe();
     Ok(async move {
         if let Err(e) = exporter.await {
@@ -109,7 +122,8 @@ pub fn individual_stored(failed: bool, simulations: u64, simulated_seconds: f64)
     counter!("coevo_simulated_seconds_total").increment(simulated_seconds.round() as u64);
 }
 
-/// A request refused by the service (`rpc` names the call).
+/// A request refused by the service (`rpc` names the call; `auth` for a missing or wrong
+/// token, refused before any call).
 pub fn refused(rpc: &'static str) {
     counter!("coevo_refusals_total", "rpc" => rpc).increment(1);
 }

@@ -387,3 +387,30 @@ fn eval_refuses_bad_robots_clearly() {
         "not a valid brain genotype",
     );
 }
+
+/// The capacity benchmark end to end at a tiny size: its fake workers run in another
+/// process, every job comes back, and the figures it promises are there and sane.
+#[test]
+fn bench_dispatch_drives_fake_workers_in_another_process_and_reports_its_figures() {
+    let r = ok_json(&[
+        "bench-dispatch",
+        "--workers",
+        "3",
+        "--slots",
+        "2",
+        "--jobs",
+        "24",
+        "--heartbeat-interval-ms",
+        "50",
+        "--json",
+    ]);
+    assert_eq!(r["workers_connected"], 3, "{r}");
+    assert_eq!(r["jobs"], 24, "{r}");
+    assert_eq!(r["job_brain_bytes"], 440 * 14 * 8, "paper-size brains");
+    let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {r}"));
+    assert!(f("jobs_per_second") > 0.0);
+    assert!(f("lease_latency_p50_ms") >= 0.0);
+    assert!(f("lease_latency_p99_ms") >= f("lease_latency_p50_ms"));
+    assert!(f("heartbeats_per_second") > 0.0, "{r}");
+    assert!(f("peak_rss_mb") >= f("rss_before_batch_mb") && f("rss_before_batch_mb") > 0.0);
+}

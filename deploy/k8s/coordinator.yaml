@@ -1,7 +1,9 @@
 # The coordinator: a Job (one pod) that runs the study and ends Completed when it is done, a
-# volume for the database, and a Service the workers dial. A pod that fails or is evicted is
-# started again by the Job and resumes the study from its volume (--resume once the database
-# exists); a study that is already complete ends at once. Delete the Job (and the worker Job)
+# volume for the database, and a Service the workers dial. A pod that fails, or is stopped
+# (SIGTERM: eviction, a node drain) before the study is complete, exits non-zero
+# (--exit-code-on-stop 75, after storing the results in flight), so the Job starts it again
+# and it resumes the study from its volume (--resume once the database exists); a study that
+# is already complete ends at once. Delete the Job (and the worker Job)
 # to start another study; the volume keeps the database until its claim is deleted.
 apiVersion: v1
 kind: Service
@@ -53,11 +55,12 @@ spec:
             - |
               if [ -s /data/study.sqlite ]; then
                 exec coevo study --resume --db /data/study.sqlite --listen 0.0.0.0:50051 \
-                  --local-threads 0 --token-file /secrets/token --drain-timeout-secs 60
+                  --local-threads 0 --token-file /secrets/token --drain-timeout-secs 60 \
+                  --exit-code-on-stop 75
               else
                 exec coevo study --preset paper --runs 10 --seed 1 --db /data/study.sqlite \
                   --listen 0.0.0.0:50051 --local-threads 0 --token-file /secrets/token \
-                  --drain-timeout-secs 60
+                  --drain-timeout-secs 60 --exit-code-on-stop 75
               fi
           ports:
             - containerPort: 50051

@@ -1,8 +1,9 @@
 # Stateless workers, as a work-queue Job: `parallelism` pods run at once (change it with
 # `kubectl patch job coevo-worker -p '{"spec":{"parallelism":N}}'`); each exits 0 when the
 # coordinator says the study is complete, and the Job then ends Completed with the
-# coordinator. A pod that fails is started again. Without --threads a worker runs one slot per
-# CPU of its limit (cgroup cpu.max); requests equal limits, so the slots are the CPUs it gets.
+# coordinator. A pod that fails, or is drained before the end (exit 75), is started again.
+# Without --threads a worker runs one slot per CPU of its limit (cgroup cpu.max); requests
+# equal limits, so the slots are the CPUs it gets.
 # The grace period is longer than the drain timeout, so a stopped pod finishes its jobs.
 apiVersion: batch/v1
 kind: Job
@@ -34,6 +35,10 @@ spec:
             - 0.0.0.0:50052
             - --drain-timeout-secs
             - "60"
+            # A worker stopped before the study is complete (eviction, a node drain) fails,
+            # so the Job replaces it: only the study's end makes a pod succeed.
+            - --exit-code-on-stop
+            - "75"
           ports:
             - containerPort: 50052
               name: health

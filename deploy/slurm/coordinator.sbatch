@@ -16,7 +16,8 @@
 # the workers through COEVO_DIR/coordinator.url. Resubmitting the script resumes the study from
 # its database (also after the wall-time limit: --signal sends SIGTERM 120 s before it, the
 # coordinator stores the results in flight and exits 0). When the study is complete the
-# coordinator exits 0 and tells its workers, which exit 0 too.
+# coordinator exits 0 and tells its workers, which exit 0 too; the script then removes the
+# address file and leaves COEVO_DIR/study.complete, so late array tasks exit 0 at once.
 #
 #SBATCH --job-name=coevo-coordinator
 #SBATCH --nodes=1
@@ -37,7 +38,9 @@ if [ ! -s "$token" ]; then
   (umask 077 && head -c 24 /dev/urandom | base64 >"$token.tmp" && mv "$token.tmp" "$token")
 fi
 host=${SLURMD_NODENAME:-$(hostname)}
-# Written before the coordinator listens: workers retry until it does.
+rm -f "$dir/study.complete"
+# Written before the coordinator listens: workers retry until it does (and follow the file
+# when a resubmission lands on another node).
 echo "http://$host:$port" >"$dir/coordinator.url.tmp"
 mv "$dir/coordinator.url.tmp" "$dir/coordinator.url"
 db=$dir/study.sqlite
@@ -49,4 +52,26 @@ fi
 args+=(--listen "0.0.0.0:$port" --local-threads 0 --token-file "$token"
   --journal-mode "$journal" --drain-timeout-secs 60)
 echo "coevo coordinator (SLURM job ${SLURM_JOB_ID:-none}) on $host: ${bin}coevo ${args[*]}"
-exec "${bin}coevo" "${args[@]}"
+# Not exec'd: when the study is complete the script removes the address file and leaves a
+# marker, so workers still waiting and array tasks that start later exit 0. Signals (the
+# wall-time --signal, scancel) are passed on to the coordinator, which drains.
+"${bin}coevo" "${args[@]}" &
+pid=$!
+trap 'kill -TERM "$pid" 2>/dev/null' TERM INT
+set +e
+wait "$pid"
+status=$?
+# A trapped signal interrupts `wait` (status 128+n): wait again for the coordinator's own exit
+# status (127 means it was already collected: then the first status stands).
+if [ "$status" -gt 128 ]; then
+  wait "$pid"
+  again=$?
+  [ "$again" = 127 ] || status=$again
+fi
+set -e
+if [ "$status" = 0 ] && "${bin}coevo" status --db "$db" --json | grep -q '"complete": true'; then
+  touch "$dir/study.complete"
+  rm -f "$dir/coordinator.url"
+  echo "the study is complete: $db"
+fi
+exit "$status"

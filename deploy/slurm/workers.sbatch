@@ -9,8 +9,9 @@
 # coordinator), COEVO_BIN (directory of coevo-worker; default: PATH), COEVO_WAIT_SECS (how long
 # to wait for the coordinator's address file, default 600).
 #
-# Each worker exits 0 when the coordinator says the study is complete, so the array ends with
-# the study instead of holding its nodes to the wall-time limit. SIGTERM (scancel, preemption,
+# Each worker exits 0 when the coordinator says the study is complete (or removes its address
+# file at the end), so the array ends with the study instead of holding its nodes to the
+# wall-time limit; a task that starts after the end exits 0 at once. SIGTERM (scancel, preemption,
 # --signal before the limit) drains it: it finishes and reports its jobs first.
 #
 #SBATCH --job-name=coevo-workers
@@ -26,6 +27,11 @@ dir=${COEVO_DIR:-$HOME/coevo-study}
 bin=${COEVO_BIN:+$COEVO_BIN/}
 wait_secs=${COEVO_WAIT_SECS:-600}
 url_file=$dir/coordinator.url
+# An array task that starts after the study ended (a busy queue) has nothing to do.
+if [ -e "$dir/study.complete" ]; then
+  echo "the study in $dir is complete ($dir/study.complete): nothing to do"
+  exit 0
+fi
 waited=0
 until [ -s "$url_file" ] && [ -s "$dir/token" ]; do
   if [ "$waited" -ge "$wait_secs" ]; then
@@ -35,12 +41,13 @@ until [ -s "$url_file" ] && [ -s "$dir/token" ]; do
   sleep 2
   waited=$((waited + 2))
 done
-url=$(cat "$url_file")
 threads=${SLURM_CPUS_PER_TASK:-}
 name=${SLURMD_NODENAME:-$(hostname)}-${SLURM_ARRAY_TASK_ID:-0}
-args=(--coordinator "$url" --token-file "$dir/token" --name "$name" --drain-timeout-secs 60)
-# Without SLURM_CPUS_PER_TASK the worker takes its cgroup's CPU quota (SLURM confines jobs
-# with cgroups), else every core.
+# The address file is read again at every reconnection: a resubmitted coordinator on another
+# node is followed; when the coordinator removes it (the study is complete) the worker exits 0.
+args=(--coordinator-file "$url_file" --token-file "$dir/token" --name "$name" --drain-timeout-secs 60)
+# Without SLURM_CPUS_PER_TASK the worker takes its cgroup's CPU quota if it has one, else the
+# CPUs it may run on (SLURM's cpuset for the job).
 if [ -n "$threads" ]; then args+=(--threads "$threads"); fi
 echo "coevo worker (SLURM job ${SLURM_JOB_ID:-none}, array task ${SLURM_ARRAY_TASK_ID:-none}): ${bin}coevo-worker ${args[*]}"
 exec "${bin}coevo-worker" "${args[@]}"

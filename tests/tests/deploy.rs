@@ -190,6 +190,8 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
             db.starts_with("/data/"),
             "the database is on the data volume"
         );
+        // A stop before the end fails the pod, so the Job starts it again (it resumes).
+        assert_eq!(flag_value(argv, "--exit-code-on-stop"), Some("75"));
         // A stop drains: the grace period outlasts the drain.
         let drain: u64 = flag_value(argv, "--drain-timeout-secs")
             .expect("--drain-timeout-secs")
@@ -266,6 +268,11 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         "the image's entry point (coevo-worker) runs"
     );
     checked += check_flags(&argv, "k8s/workers.yaml");
+    assert_eq!(
+        flag_value(&argv, "--exit-code-on-stop"),
+        Some("75"),
+        "a drained worker pod fails, so the work-queue Job replaces it"
+    );
     let target = flag_value(&argv, "--coordinator").unwrap();
     assert_eq!(
         target,
@@ -410,9 +417,12 @@ fn the_build_context_leaves_out_builds_databases_and_the_token() {
     let lines: Vec<&str> = ignore.lines().map(str::trim).collect();
     for needed in [
         "target/",
+        "**/target/",
         "*.sqlite",
-        "*.sqlite-wal",
+        "**/*.sqlite",
+        "**/*.sqlite-wal",
         "deploy/token",
+        "**/*.pem",
         ".git/",
     ] {
         assert!(lines.contains(&needed), ".dockerignore lacks {needed}");

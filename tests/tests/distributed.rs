@@ -616,3 +616,51 @@ fn the_metrics_endpoint_serves_coevo_series_while_a_study_runs() {
     );
     let _ = wait_exit(&mut worker, Duration::from_secs(20));
 }
+
+/// For Kubernetes Jobs: a process stopped by a signal before the study is complete can exit
+/// non-zero (`--exit-code-on-stop`), so the Job starts it again instead of counting it done.
+#[test]
+fn exit_code_on_stop_marks_an_unfinished_study_for_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("k.sqlite");
+    let port = free_port();
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--exit-code-on-stop", "75"]);
+    let url = format!("http://127.0.0.1:{port}");
+    let mut w = start_worker_with(
+        dir.path(),
+        "k",
+        &url,
+        &token,
+        1,
+        &["--exit-code-on-stop", "75"],
+    );
+    assert!(wait_until(LONG, || stored(&db) >= 2), "no progress");
+    terminate(&w);
+    let status = wait_exit(&mut w, Duration::from_secs(60)).expect("the worker drains");
+    assert_eq!(status.code(), Some(75), "{}", log_of(dir.path(), "k"));
+    terminate(&coordinator);
+    let status = wait_exit(&mut coordinator, LONG).expect("the coordinator stops");
+    assert_eq!(status.code(), Some(75));
+    // The resumed study (with a worker that sees it through) ends 0 on both sides.
+    let mut again = start_coordinator_with(&db, port, &token, true, &["--exit-code-on-stop", "75"]);
+    let mut w = start_worker_with(
+        dir.path(),
+        "k2",
+        &url,
+        &token,
+        1,
+        &["--exit-code-on-stop", "75"],
+    );
+    assert_eq!(
+        wait_exit(&mut again, LONG).expect("finished").code(),
+        Some(0)
+    );
+    assert_eq!(
+        wait_exit(&mut w, Duration::from_secs(30))
+            .expect("the worker ends")
+            .code(),
+        Some(0)
+    );
+}

@@ -1,8 +1,9 @@
 //! The SLURM scripts (`deploy/slurm/`) run as SLURM would run them, with its variables set by
 //! hand: the coordinator job and a two-task worker array on loopback, the address and token
 //! handed over through the shared directory, threads from `SLURM_CPUS_PER_TASK`, the
-//! database in `delete` journal mode, a SIGTERM (the wall-time signal) and a resubmission that
-//! resumes, workers that end with the study, and results identical to a local run.
+//! database in `delete` journal mode, a SIGTERM (the wall-time signal) and a resubmission on
+//! another address that resumes and that the workers follow, workers that end with the
+//! study, late array tasks that exit at once, and results identical to a local run.
 
 use coevo_tests::*;
 use std::path::Path;
@@ -116,7 +117,10 @@ fn the_slurm_scripts_run_a_study_through_a_wall_time_signal_to_the_local_results
         before < reference.lines().count() - 1,
         "finished before the signal"
     );
-    let mut second = coordinator(dir.path(), port, "101");
+    // The resubmission lands elsewhere (another port here): the running workers follow the
+    // address file.
+    let port2 = free_port();
+    let mut second = coordinator(dir.path(), port2, "101");
     let status = wait_exit(&mut second, LONG).expect("the resumed study finishes");
     assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
     // The workers end with the study.
@@ -141,6 +145,15 @@ fn the_slurm_scripts_run_a_study_through_a_wall_time_signal_to_the_local_results
     );
     assert!(log_of(dir.path(), "worker-2").contains("--threads 1"));
     assert!(w1.contains("the study is complete"), "{w1}");
+    assert!(w1.contains("the coordinator moved"), "{w1}");
+    // The end is left on the shared file system: no address, a marker, and an array task
+    // that starts now exits 0 at once.
+    assert!(!shared.join("coordinator.url").exists());
+    assert!(shared.join("study.complete").exists());
+    let mut late = worker(dir.path(), 3, 1);
+    let status = wait_exit(&mut late, Duration::from_secs(20)).expect("a late task ends");
+    assert_eq!(status.code(), Some(0));
+    assert!(log_of(dir.path(), "worker-3").contains("nothing to do"));
     // The database uses the rollback journal (file header byte 18: 1 rollback, 2 WAL).
     let header = std::fs::read(&db).unwrap();
     assert_eq!(

@@ -8,9 +8,10 @@
 //! notification drains it: it stops fetching, finishes and reports its jobs (or abandons them
 //! past the drain timeout), deregisters and returns. No science and no SQL here.
 //!
-//! Exit codes of the binary: 0 the study is complete (the coordinator said so; `--stay` keeps
-//! the worker waiting for the next one instead) or the worker was drained by a signal, 1 any
-//! other error (address, files), 3
+//! Exit codes of the binary: 0 the study is complete (the coordinator said so, or removed its
+//! `--coordinator-file`; `--stay` keeps the worker waiting for the next one instead) or the
+//! worker was drained by a signal (`--exit-code-on-stop N` makes that N, as the Kubernetes
+//! manifests do with 75), 130 a second signal, 1 any other error (address, files), 3
 //! unauthenticated (token), 4 refused (protocol or science version), 5 TLS mismatch (a plain
 //! `http://` dial to a TLS coordinator).
 //!
@@ -53,6 +54,10 @@ pub struct WorkerConfig {
     /// Keep running when the coordinator's study is complete (wait for the next study)
     /// instead of exiting 0.
     pub stay: bool,
+    /// A file holding the coordinator's URL, read again before every (re)connection: a
+    /// coordinator restarted elsewhere is followed, and once the file is removed (the study
+    /// is over) the worker ends as for a complete study.
+    pub coordinator_file: Option<std::path::PathBuf>,
 }
 
 /// Why the worker stopped with an error.
@@ -74,12 +79,13 @@ pub enum WorkerError {
     TlsMismatch(String),
 }
 
-/// Runs the worker until `shutdown` resolves (then drains) or a fatal refusal.
+/// Runs the worker until the study is complete, `shutdown` resolves (then it drains) or a
+/// fatal refusal.
 pub async fn run(
     config: WorkerConfig,
     health: health::Health,
     shutdown: impl std::future::Future<Output = ()>,
-) -> Result<(), WorkerError> {
+) -> Result<Ended, WorkerError> {
     let drain_timeout = config.drain_timeout;
     let threads = config.threads.max(1);
     let session = Arc::new(session::Session::new(config, health.clone())?);
@@ -93,7 +99,7 @@ pub async fn run(
                 return Err(session.fatal_error().await);
             }
         }
-        () = &mut shutdown => return Ok(()),
+        () = &mut shutdown => return Ok(Ended::Drained),
     }
     let heartbeat = {
         let session = session.clone();
@@ -113,14 +119,15 @@ pub async fn run(
     tokio::pin!(fatal);
     let completed = session.completed();
     tokio::pin!(completed);
-    // Why the work ends: a signal (drain), the study is complete, or every slot ended by
-    // itself (they only do on a complete study or a drain).
+    // Why the work ends: a fatal refusal (looked at first: the slots also end after one), a
+    // signal (drain), the study is complete, or every slot ended by itself.
     let (complete, slots_ended) = tokio::select! {
-        () = &mut shutdown => (false, false),
+        biased;
         e = &mut fatal => {
             heartbeat.abort();
             return Err(e);
         }
+        () = &mut shutdown => (false, false),
         () = &mut all_slots => (false, true),
         () = &mut completed => (true, false),
     };
@@ -131,7 +138,14 @@ pub async fn run(
     }
     session.start_drain();
     health.set_serving(false).await;
-    let drained = tokio::time::timeout(drain_timeout, async {
+    // A complete study needs no result any more (a slot may still be on a duplicate lease):
+    // a few seconds for the reports on their way, not the whole drain timeout.
+    let wait = if complete || session.is_complete() {
+        drain_timeout.min(Duration::from_secs(5))
+    } else {
+        drain_timeout
+    };
+    let drained = tokio::time::timeout(wait, async {
         if slots_ended {
             return Ok(());
         }
@@ -163,5 +177,18 @@ pub async fn run(
             tracing::info!("deregistered");
         }
     }
-    Ok(())
+    Ok(if complete || session.is_complete() {
+        Ended::Complete
+    } else {
+        Ended::Drained
+    })
+}
+
+/// How a worker that did not fail ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// The coordinator said its study is complete.
+    Complete,
+    /// A signal drained it before that (or it was stopped before it connected).
+    Drained,
 }

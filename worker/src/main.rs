@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coevo_worker::{WorkerConfig, WorkerError, health::Health, run};
+use coevo_worker::{Ended, WorkerConfig, WorkerError, health::Health, run};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -12,8 +12,17 @@ use std::time::Duration;
 #[command(name = "coevo-worker", version)]
 struct Args {
     /// The coordinator's URL, e.g. http://10.0.0.5:50051.
-    #[arg(long, required_unless_present = "check_health")]
+    #[arg(long, required_unless_present_any = ["check_health", "coordinator_file"], conflicts_with = "coordinator_file")]
     coordinator: Option<String>,
+    /// A file holding the coordinator's URL (a shared file system, as the SLURM scripts use):
+    /// read again before every reconnection, so a coordinator restarted on another node is
+    /// followed; once the file is removed the worker exits 0, as for a complete study.
+    #[arg(long)]
+    coordinator_file: Option<PathBuf>,
+    /// The exit status after a signal drained the worker before the study was complete
+    /// (default 0; the Kubernetes manifests use 75 so that a Job replaces the pod).
+    #[arg(long, default_value_t = 0)]
+    exit_code_on_stop: u8,
     /// Jobs evaluated at once, one per thread (default: the container's CPU quota, cgroup
     /// `cpu.max`, rounded up; without a quota, every core).
     #[arg(long)]
@@ -96,10 +105,7 @@ fn main_inner(args: Args) -> Result<()> {
         Some(n) => n.max(1),
         None => {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let (n, source) = coevo_worker::capacity::default_threads(
-                std::path::Path::new("/sys/fs/cgroup"),
-                cores,
-            );
+            let (n, source) = coevo_worker::capacity::for_this_process(cores);
             match source {
                 coevo_worker::capacity::Source::Quota(file) => {
                     tracing::info!(threads = n, quota = %file, cores, "threads from the CPU quota");
@@ -130,7 +136,20 @@ fn main_inner(args: Args) -> Result<()> {
         let ok = runtime.block_on(coevo_worker::health::check(addr, service));
         std::process::exit(if ok { 0 } else { 1 });
     }
-    let coordinator = args.coordinator.clone().unwrap_or_default();
+    let coordinator = match (&args.coordinator, &args.coordinator_file) {
+        (Some(url), _) => url.clone(),
+        (None, Some(file)) => std::fs::read_to_string(file)
+            .with_context(|| {
+                format!(
+                    "cannot read the coordinator's address file {}",
+                    file.display()
+                )
+            })?
+            .trim()
+            .to_string(),
+        (None, None) => String::new(),
+    };
+    let exit_code_on_stop = args.exit_code_on_stop;
     let ran = runtime.block_on(async move {
         let health = match &args.health_listen {
             Some(addr) => {
@@ -154,6 +173,7 @@ fn main_inner(args: Args) -> Result<()> {
                 None => None,
             },
             stay: args.stay,
+            coordinator_file: args.coordinator_file.clone(),
         };
         let shutdown = async {
             let mut term =
@@ -173,11 +193,15 @@ fn main_inner(args: Args) -> Result<()> {
                 std::process::exit(130);
             });
         };
-        run(config, health, shutdown).await?;
-        Ok::<(), anyhow::Error>(())
+        let ended = run(config, health, shutdown).await?;
+        Ok::<Ended, anyhow::Error>(ended)
     });
     // An evaluation abandoned by a drain timeout must not hold the process: the runtime would
     // otherwise wait for its blocking thread.
     runtime.shutdown_timeout(Duration::from_millis(500));
-    ran
+    if ran? == Ended::Drained && exit_code_on_stop != 0 {
+        eprintln!("coevo-worker: drained before the study was complete: exit {exit_code_on_stop}");
+        std::process::exit(i32::from(exit_code_on_stop));
+    }
+    Ok(())
 }

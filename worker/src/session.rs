@@ -80,7 +80,8 @@ pub struct Registration {
 /// The worker's session.
 pub struct Session {
     config: WorkerConfig,
-    endpoint: Endpoint,
+    /// The coordinator's URL and its endpoint (both change when `--coordinator-file` does).
+    endpoint: Mutex<(String, Endpoint)>,
     token: Token,
     current: tokio::sync::Mutex<Option<Registration>>,
     generation: std::sync::atomic::AtomicU64,
@@ -99,32 +100,11 @@ impl Session {
         health: crate::health::Health,
     ) -> Result<Session, WorkerError> {
         let url = config.coordinator.clone();
-        let mut endpoint = Endpoint::from_shared(url.clone())
-            .map_err(|_| WorkerError::Address(url.clone()))?
-            .connect_timeout(Duration::from_secs(3))
-            // A connection whose peer vanished (a partition, a dead host) is noticed within
-            // seconds, and no call waits forever (the long poll asks for 2 s).
-            .http2_keep_alive_interval(Duration::from_secs(2))
-            .keep_alive_timeout(Duration::from_secs(4))
-            .keep_alive_while_idle(true)
-            .timeout(Duration::from_secs(20));
-        if url.starts_with("https://") {
-            let mut tls = tonic::transport::ClientTlsConfig::new();
-            if let Some(ca) = &config.tls_ca {
-                tls = tls.ca_certificate(tonic::transport::Certificate::from_pem(ca));
-            }
-            endpoint = endpoint
-                .tls_config(tls)
-                .map_err(|e| WorkerError::Address(format!("{url}: {e}")))?;
-        } else if !url.starts_with("http://") {
-            return Err(WorkerError::Address(format!(
-                "{url} (the coordinator's URL starts with http:// or https://)"
-            )));
-        }
+        let endpoint = endpoint_for(&url, config.tls_ca.as_deref())?;
         let token = Token::new(config.token.as_deref())?;
         Ok(Session {
             config,
-            endpoint,
+            endpoint: Mutex::new((url, endpoint)),
             token,
             current: tokio::sync::Mutex::new(None),
             generation: std::sync::atomic::AtomicU64::new(0),
@@ -158,9 +138,14 @@ impl Session {
             return false;
         }
         if !self.complete.send_replace(true) {
-            tracing::info!(coordinator = %self.config.coordinator, "the study is complete: exiting");
+            tracing::info!(coordinator = %self.url(), "the study is complete: exiting");
         }
         true
+    }
+
+    /// Whether the study is complete (and the worker does not stay).
+    pub fn is_complete(&self) -> bool {
+        *self.complete.borrow()
     }
 
     /// Resolves once the study is complete and the worker does not stay.
@@ -227,7 +212,7 @@ impl Session {
             match self.register().await {
                 Ok(r) => {
                     if failures > 0 {
-                        tracing::warn!(coordinator = %self.config.coordinator, worker_id = %r.worker_id, "reached the coordinator again");
+                        tracing::warn!(coordinator = %self.url(), worker_id = %r.worker_id, "reached the coordinator again");
                     }
                     *g = Some(r.clone());
                     self.health.set_serving(true).await;
@@ -242,18 +227,19 @@ impl Session {
                     if failures == 1 || since_warn.elapsed() >= Duration::from_secs(30) {
                         since_warn = tokio::time::Instant::now();
                         tracing::warn!(
-                            coordinator = %self.config.coordinator,
-                            tls = self.config.coordinator.starts_with("https://"),
+                            coordinator = %self.url(),
+                            tls = self.url().starts_with("https://"),
                             attempts = failures,
                             error = %why,
                             "cannot reach the coordinator; retrying"
                         );
                     }
+                    let url = self.url();
                     if failures == 3
-                        && self.config.coordinator.starts_with("http://")
-                        && crate::tls_probe::speaks_tls(&self.config.coordinator).await
+                        && url.starts_with("http://")
+                        && crate::tls_probe::speaks_tls(&url).await
                     {
-                        let e = WorkerError::TlsMismatch(self.config.coordinator.clone());
+                        let e = WorkerError::TlsMismatch(url);
                         self.set_fatal(&e);
                         return Err(NoSession::Fatal);
                     }
@@ -267,13 +253,65 @@ impl Session {
         }
     }
 
+    /// The coordinator's URL now.
+    pub fn url(&self) -> String {
+        self.endpoint
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .0
+            .clone()
+    }
+
+    /// With `--coordinator-file`: whether it names another coordinator than the one this
+    /// registration dials (or is gone): the registration is then dropped and made again.
+    pub fn coordinator_moved(&self) -> bool {
+        let Some(file) = &self.config.coordinator_file else {
+            return false;
+        };
+        match std::fs::read_to_string(file) {
+            Ok(text) => {
+                let url = text.trim();
+                !url.is_empty() && url != self.url()
+            }
+            Err(e) => e.kind() == std::io::ErrorKind::NotFound,
+        }
+    }
+
+    /// With `--coordinator-file`: the URL it holds now (the endpoint follows it); a removed
+    /// file ends the worker as a complete study does.
+    fn follow_coordinator_file(&self) -> Result<(), Result<String, WorkerError>> {
+        let Some(file) = &self.config.coordinator_file else {
+            return Ok(());
+        };
+        let url = match std::fs::read_to_string(file) {
+            Ok(text) => text.trim().to_string(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                if self.study_complete() {
+                    tracing::info!(file = %file.display(), "the coordinator's address file is gone: the study is over");
+                }
+                return Err(Ok(format!("{} is gone", file.display())));
+            }
+            Err(e) => return Err(Ok(format!("cannot read {}: {e}", file.display()))),
+        };
+        let mut current = self.endpoint.lock().unwrap_or_else(|p| p.into_inner());
+        if !url.is_empty() && url != current.0 {
+            let endpoint = endpoint_for(&url, self.config.tls_ca.as_deref()).map_err(Err)?;
+            tracing::warn!(from = %current.0, to = %url, "the coordinator moved (its address file changed)");
+            *current = (url, endpoint);
+        }
+        Ok(())
+    }
+
     /// One connect and register: Ok, or Err(Ok(reason)) to retry, or Err(Err(fatal)).
     async fn register(&self) -> Result<Registration, Result<String, WorkerError>> {
-        let channel = self
+        self.follow_coordinator_file()?;
+        let endpoint = self
             .endpoint
-            .connect()
-            .await
-            .map_err(|e| Ok(error_chain(&e)))?;
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .1
+            .clone();
+        let channel = endpoint.connect().await.map_err(|e| Ok(error_chain(&e)))?;
         let mut client = CoordinatorClient::with_interceptor(channel, self.token.clone())
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES);
@@ -331,7 +369,7 @@ impl Session {
             match sent {
                 Ok(answer) => {
                     if let Some(since) = failing_since.take() {
-                        tracing::warn!(coordinator = %self.config.coordinator, after_s = since.elapsed().as_secs(), "reached the coordinator again");
+                        tracing::warn!(coordinator = %self.url(), after_s = since.elapsed().as_secs(), "reached the coordinator again");
                     }
                     if answer.into_inner().study_complete && self.study_complete() {
                         return;
@@ -347,12 +385,17 @@ impl Session {
                         self.set_fatal(&f);
                         return;
                     }
+                    if self.coordinator_moved() {
+                        // Registering again dials the address the file names now.
+                        self.invalidate(r.generation).await;
+                        continue;
+                    }
                     let now = tokio::time::Instant::now();
                     if failing_since.is_none() || now - last_warn >= Duration::from_secs(30) {
                         last_warn = now;
                         tracing::warn!(
-                            coordinator = %self.config.coordinator,
-                            tls = self.config.coordinator.starts_with("https://"),
+                            coordinator = %self.url(),
+                            tls = self.url().starts_with("https://"),
                             error = %s,
                             "cannot reach the coordinator; retrying (finished results are kept)"
                         );
@@ -371,6 +414,33 @@ impl Session {
             }
         }
     }
+}
+
+/// The endpoint for the coordinator at `url`, trusting `tls_ca` for https://.
+fn endpoint_for(url: &str, tls_ca: Option<&[u8]>) -> Result<Endpoint, WorkerError> {
+    let mut endpoint = Endpoint::from_shared(url.to_string())
+        .map_err(|_| WorkerError::Address(url.to_string()))?
+        .connect_timeout(Duration::from_secs(3))
+        // A connection whose peer vanished (a partition, a dead host) is noticed within
+        // seconds, and no call waits forever (the long poll asks for 2 s).
+        .http2_keep_alive_interval(Duration::from_secs(2))
+        .keep_alive_timeout(Duration::from_secs(4))
+        .keep_alive_while_idle(true)
+        .timeout(Duration::from_secs(20));
+    if url.starts_with("https://") {
+        let mut tls = tonic::transport::ClientTlsConfig::new();
+        if let Some(ca) = tls_ca {
+            tls = tls.ca_certificate(tonic::transport::Certificate::from_pem(ca));
+        }
+        endpoint = endpoint
+            .tls_config(tls)
+            .map_err(|e| WorkerError::Address(format!("{url}: {e}")))?;
+    } else if !url.starts_with("http://") {
+        return Err(WorkerError::Address(format!(
+            "{url} (the coordinator's URL starts with http:// or https://)"
+        )));
+    }
+    Ok(endpoint)
 }
 
 /// An error with its causes, on one line.

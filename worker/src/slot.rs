@@ -19,6 +19,10 @@ use std::time::Duration;
 use tokio::sync::{Mutex, OwnedSemaphorePermit, Semaphore, mpsc};
 use tonic::Code;
 
+/// The most jobs one fetch asks for (a paper job is about 52 KB on the wire: 64 stay far
+/// below the 16 MiB message limit, whatever the thread count).
+const MAX_JOBS_PER_FETCH: usize = 64;
+
 /// A job for a slot, with the idle-slot permit it holds until the slot is done with it.
 type Handed = (LeasedJob, OwnedSemaphorePermit);
 
@@ -47,7 +51,9 @@ async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<H
             _ = draining.wait_for(|d| *d) => return,
         };
         let mut permits = vec![first];
-        while let Ok(p) = idle.clone().try_acquire_owned() {
+        while permits.len() < MAX_JOBS_PER_FETCH
+            && let Ok(p) = idle.clone().try_acquire_owned()
+        {
             permits.push(p);
         }
         // Also gives up waiting for a connection when the drain starts.
@@ -88,7 +94,7 @@ async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<H
                     session.set_fatal(&f);
                     return;
                 }
-                if s.code() == Code::NotFound {
+                if s.code() == Code::NotFound || session.coordinator_moved() {
                     session.invalidate(r.generation).await;
                 } else {
                     tracing::debug!(status = %s, "fetch failed; retrying");
@@ -114,7 +120,8 @@ async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<H
         // coordinator never leases more than asked; one that did would see the extra jobs'
         // leases lapse, as they are not held.)
         let mut permits = permits.into_iter();
-        for job in jobs {
+        let mut jobs = jobs.into_iter();
+        while let Some(job) = jobs.next() {
             let Some(permit) = permits.next() else {
                 tracing::error!(
                     job = job.job_id,
@@ -127,7 +134,14 @@ async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<H
                     .remove(&job.job_id);
                 continue;
             };
-            if hand.send((job, permit)).await.is_err() {
+            if let Err(mpsc::error::SendError((job, _))) = hand.send((job, permit)).await {
+                // The slots are gone (a fatal refusal): nothing will run these; stop
+                // renewing their leases.
+                let mut held = session.running.lock().unwrap_or_else(|p| p.into_inner());
+                held.remove(&job.job_id);
+                for j in jobs {
+                    held.remove(&j.job_id);
+                }
                 return;
             }
         }

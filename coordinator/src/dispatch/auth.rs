@@ -89,13 +89,13 @@ impl TokenCheck {
             return Ok(());
         };
         let Some(given) = header.and_then(|v| v.strip_prefix(b"Bearer ")) else {
-            crate::telemetry::refused("unauthenticated");
+            crate::telemetry::refused("auth");
             return Err(Status::unauthenticated("missing token"));
         };
         if bool::from(given.ct_eq(expected.as_slice())) {
             Ok(())
         } else {
-            crate::telemetry::refused("unauthenticated");
+            crate::telemetry::refused("auth");
             Err(Status::unauthenticated("wrong token"))
         }
     }

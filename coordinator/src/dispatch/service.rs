@@ -36,6 +36,9 @@ pub struct CoordinatorService {
 const MAX_WAIT: Duration = Duration::from_secs(30);
 /// The most slots a worker may have, and the most job ids a heartbeat may list.
 const MAX_SLOTS: u32 = 4096;
+/// The most jobs one fetch answer carries (paper jobs are about 52 KB: far below the message
+/// size limit); a worker with more idle slots asks again.
+const MAX_JOBS_PER_ANSWER: usize = 64;
 /// The longest worker name or id accepted.
 const MAX_NAME: usize = 256;
 
@@ -107,7 +110,10 @@ impl CoordinatorService {
             let notified = self.dispatch.notify().notified();
             tokio::pin!(notified);
             notified.as_mut().enable();
-            let jobs = self.dispatch.lease(&r.worker_id, r.free_slots as usize)?;
+            let jobs = self.dispatch.lease(
+                &r.worker_id,
+                (r.free_slots as usize).min(MAX_JOBS_PER_ANSWER),
+            )?;
             let now = Instant::now();
             let study_complete = self.dispatch.study_complete();
             if !jobs.is_empty() || now >= deadline || study_complete {

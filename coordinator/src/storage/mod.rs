@@ -103,9 +103,11 @@ pub struct RunTotals {
     pub simulations: u64,
     /// CPU seconds they took (where recorded).
     pub cpu_seconds: f64,
-    /// When the last one was stored (Unix seconds), if known.
-    pub last_stored_at: Option<f64>,
 }
+
+/// How long any connection waits for another's lock before failing (a reader's scan must
+/// never stop a running study).
+const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Now, in Unix seconds (bookkeeping of when rows were stored).
 fn unix_seconds_now() -> f64 {
@@ -176,10 +178,16 @@ impl Store {
     }
 
     fn connect(path: &Path) -> Result<Connection, StoreError> {
-        Connection::open(path).map_err(|source| StoreError::Sqlite {
+        let conn = Connection::open(path).map_err(|source| StoreError::Sqlite {
             path: path.to_path_buf(),
             source,
-        })
+        })?;
+        conn.busy_timeout(BUSY_TIMEOUT)
+            .map_err(|source| StoreError::Sqlite {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(conn)
     }
 
     /// Sets the journal mode (kept in the file: a later open uses it too) and checks that
@@ -218,14 +226,29 @@ impl Store {
             .map_err(self.err())
     }
 
-    /// Creates a new database at `path` (the file must not hold anything yet).
+    /// Creates a new database at `path` (the file must not hold anything yet), in WAL mode.
     pub fn create(path: &Path) -> Result<Store, StoreError> {
+        Store::create_with(path, JournalMode::Wal)
+    }
+
+    /// Creates a new database at `path` in journal mode `journal` (set before anything is
+    /// written: a database meant for NFS never runs in WAL mode).
+    pub fn create_with(path: &Path, journal: JournalMode) -> Result<Store, StoreError> {
         if path.exists() && std::fs::metadata(path).map(|m| m.len() > 0).unwrap_or(true) {
             return Err(StoreError::Exists {
                 path: path.to_path_buf(),
             });
         }
         let mut conn = Store::connect(path)?;
+        conn.query_row(
+            &format!("PRAGMA journal_mode = {}", journal.name()),
+            [],
+            |r| r.get::<_, String>(0),
+        )
+        .map_err(|source| StoreError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        })?;
         schema::migrate(&mut conn, 0).map_err(|source| StoreError::Sqlite {
             path: path.to_path_buf(),
             source,
@@ -235,7 +258,7 @@ impl Store {
             path: path.to_path_buf(),
         };
         store.tune()?;
-        store.set_journal_mode(JournalMode::Wal)?;
+        store.set_journal_mode(journal)?;
         store
             .conn
             .execute(
@@ -278,8 +301,9 @@ impl Store {
                 path: path.to_path_buf(),
                 source,
             })?;
-        // A reader waits for the writer's transaction instead of failing.
-        conn.busy_timeout(std::time::Duration::from_secs(10))
+        // A reader waits for the writer's transaction instead of failing, and the writer for
+        // a reader (`coevo status`, `coevo export`) in rollback-journal mode.
+        conn.busy_timeout(BUSY_TIMEOUT)
             .map_err(|source| StoreError::Sqlite {
                 path: path.to_path_buf(),
                 source,
@@ -697,8 +721,8 @@ impl Store {
         self.conn
             .query_row(
                 "SELECT COUNT(*), COALESCE(SUM(error IS NOT NULL), 0), COALESCE(SUM(simulations), 0),
-                        COALESCE(SUM(cpu_seconds), 0.0), MAX(stored_at)
-                 FROM individuals WHERE run_id = ?1",
+                        COALESCE(SUM(cpu_seconds), 0.0)
+                 FROM individuals INDEXED BY individuals_progress WHERE run_id = ?1",
                 params![run_id],
                 |r| {
                     Ok(RunTotals {
@@ -706,7 +730,6 @@ impl Store {
                         failed: r.get::<_, i64>(1)? as u64,
                         simulations: r.get::<_, i64>(2)? as u64,
                         cpu_seconds: r.get(3)?,
-                        last_stored_at: r.get(4)?,
                     })
                 },
             )
@@ -719,8 +742,8 @@ impl Store {
         let mut stmt = self
             .conn
             .prepare(
-                "SELECT stored_at FROM individuals WHERE stored_at IS NOT NULL
-                 ORDER BY stored_at DESC LIMIT ?1",
+                "SELECT stored_at FROM individuals INDEXED BY individuals_stored_at
+                 WHERE stored_at IS NOT NULL ORDER BY stored_at DESC LIMIT ?1",
             )
             .map_err(self.err())?;
         let mut times = stmt

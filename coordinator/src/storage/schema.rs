@@ -52,7 +52,12 @@ const MIGRATIONS: &[&str] = &[
     "ALTER TABLE individuals ADD COLUMN cpu_seconds REAL;",
     // 2 -> 3: when each individual was stored (Unix seconds; NULL before), for `coevo
     // status`'s throughput and ETA. Bookkeeping only: never exported, never part of a result.
-    "ALTER TABLE individuals ADD COLUMN stored_at REAL;",
+    // The two indexes answer `coevo status` without reading the rows (each holds a 49 KB
+    // brain: scanning them would hold a reader's lock on the writer for seconds).
+    "ALTER TABLE individuals ADD COLUMN stored_at REAL;
+     CREATE INDEX individuals_progress
+        ON individuals (run_id, simulations, cpu_seconds, error IS NOT NULL);
+     CREATE INDEX individuals_stored_at ON individuals (stored_at);",
 ];
 
 /// The schema version this build writes.
