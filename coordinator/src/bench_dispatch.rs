@@ -196,6 +196,7 @@ pub fn run(
         "jobs_per_second": stored as f64 / seconds,
         "lease_latency_p50_ms": clients["lease_latency_p50_ms"],
         "lease_latency_p99_ms": clients["lease_latency_p99_ms"],
+        "lease_latency_samples": clients["leases"],
         "heartbeats_per_second": heartbeats / client_seconds,
         "heartbeat_interval_ms": options.dispatch.heartbeat_interval.as_millis() as u64,
         "rss_before_batch_mb": before_mb,
@@ -304,16 +305,27 @@ pub mod fake_workers {
             Ok(r)
         })
         .max_decoding_message_size(coevo_proto::MAX_MESSAGE_BYTES);
-        let reg = client
-            .clone()
-            .register(RegisterRequest {
-                worker_name: format!("fake-{w}"),
-                slots,
-                protocol_version: coevo_proto::PROTOCOL_VERSION,
-                science_version: coevo_common::SCIENCE_VERSION,
-            })
-            .await?
-            .into_inner();
+        // Retried as a real worker retries (a thousand connecting at once can see resets).
+        let mut pause = Duration::from_millis(50);
+        let reg = loop {
+            match client
+                .clone()
+                .register(RegisterRequest {
+                    worker_name: format!("fake-{w}"),
+                    slots,
+                    protocol_version: coevo_proto::PROTOCOL_VERSION,
+                    science_version: coevo_common::SCIENCE_VERSION,
+                })
+                .await
+            {
+                Ok(r) => break r.into_inner(),
+                Err(s) if pause > Duration::from_secs(20) => return Err(s.into()),
+                Err(_) => {
+                    tokio::time::sleep(pause).await;
+                    pause *= 2;
+                }
+            }
+        };
         let id = reg.worker_id;
         let held = Arc::new(Mutex::new(BTreeSet::new()));
         let beat = {
