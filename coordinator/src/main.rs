@@ -277,7 +277,13 @@ fn experiment_command(
         None => db.display().to_string(),
     })?;
     let (total, stored) = driver::job_counts(&store)?;
-    let mut progress = Progress::new(ProgressMode::detect(execution.quiet), total, stored);
+    let json_logs = JSON_LOGS.load(std::sync::atomic::Ordering::Relaxed);
+    let mode = match ProgressMode::detect(execution.quiet) {
+        ProgressMode::Quiet => ProgressMode::Quiet,
+        _ if json_logs => ProgressMode::Events,
+        other => other,
+    };
+    let mut progress = Progress::new(mode, total, stored);
     tracing::info!(db = %db.display(), threads = settings.local_threads, total, stored, "starting");
     let executed = execution::run(
         &settings,
@@ -293,10 +299,15 @@ fn experiment_command(
         if let Some(listen) = &execution.listen {
             resume.push_str(&format!(" --listen {listen}"));
         }
-        eprintln!(
+        let text = format!(
             "stopped: {} individuals stored by this session ({} failed; {} of them in flight at the stop, {} abandoned past the drain timeout), the database is closed and consistent; continue with: {resume} (plus your other flags)",
             summary.evaluated, summary.failed, summary.drained, summary.abandoned
         );
+        if json_logs {
+            tracing::warn!(resume = %resume, "{text}");
+        } else {
+            eprintln!("{text}");
+        }
         if execution.exit_code_on_stop != 0 {
             std::process::exit(i32::from(execution.exit_code_on_stop));
         }
@@ -394,24 +405,40 @@ fn print_bench(r: &serde_json::Value) {
     }
 }
 
+/// `--log-format json`: every line on stderr is a JSON log event.
+static JSON_LOGS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 fn main() {
     let cli = Cli::parse();
+    let json = cli.log_format == "json";
+    // With JSON logs the progress lines are log events (info, target coevo::progress), shown
+    // by default.
+    let default_filter = if json {
+        "warn,coevo::progress=info"
+    } else {
+        "warn"
+    };
     let logs = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         // Colours only on a terminal: log files, containers and batch systems get plain text.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
         );
-    if cli.log_format == "json" {
+    if json {
+        JSON_LOGS.store(true, std::sync::atomic::Ordering::Relaxed);
         logs.json().init();
     } else {
         logs.init();
     }
     if let Err(e) = run(cli) {
         // One line: the error and its causes.
-        eprintln!("error: {e:#}");
+        if JSON_LOGS.load(std::sync::atomic::Ordering::Relaxed) {
+            tracing::error!("{e:#}");
+        } else {
+            eprintln!("error: {e:#}");
+        }
         std::process::exit(1);
     }
 }

@@ -12,6 +12,9 @@ pub enum ProgressMode {
     Bar,
     /// A line on stderr every few seconds.
     Log,
+    /// The same every few seconds, as a log event (target `coevo::progress`, info level):
+    /// with `--log-format json` every line on stderr is a JSON object.
+    Events,
     /// Nothing.
     Quiet,
 }
@@ -143,13 +146,23 @@ impl Progress {
                     b.set_message(summary);
                 }
             }
-            ProgressMode::Log => {
+            ProgressMode::Log | ProgressMode::Events => {
                 if self.last_log.elapsed() >= Duration::from_secs(10) || self.done == self.total {
                     self.last_log = Instant::now();
-                    eprintln!(
-                        "{}: {}/{} jobs, {summary}",
-                        self.stage, self.done, self.total
-                    );
+                    if self.mode == ProgressMode::Events {
+                        tracing::info!(
+                            target: "coevo::progress",
+                            stage = %self.stage,
+                            done = self.done,
+                            total = self.total,
+                            "{summary}"
+                        );
+                    } else {
+                        eprintln!(
+                            "{}: {}/{} jobs, {summary}",
+                            self.stage, self.done, self.total
+                        );
+                    }
                 }
             }
             ProgressMode::Quiet => {}

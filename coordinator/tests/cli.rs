@@ -414,3 +414,40 @@ fn bench_dispatch_drives_fake_workers_in_another_process_and_reports_its_figures
     assert!(f("heartbeats_per_second") > 0.0, "{r}");
     assert!(f("peak_rss_mb") >= f("rss_before_batch_mb") && f("rss_before_batch_mb") > 0.0);
 }
+
+/// `--log-format json`: every line the coordinator writes to stderr is a JSON object, the
+/// progress lines included (as `coevo::progress` events).
+#[test]
+fn json_logs_make_every_stderr_line_a_json_object() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("j.sqlite");
+    let out = coevo(&[
+        "--log-format",
+        "json",
+        "run",
+        "--preset",
+        "smoke",
+        "--seed",
+        "7",
+        "--threads",
+        "2",
+        "--db",
+        &db.to_string_lossy(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let events: Vec<Value> = stderr
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect();
+    assert!(
+        events
+            .iter()
+            .any(|e| e["target"] == "coevo::progress" && e["fields"]["total"].as_u64().is_some()),
+        "{stderr}"
+    );
+}

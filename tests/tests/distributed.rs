@@ -664,3 +664,32 @@ fn exit_code_on_stop_marks_an_unfinished_study_for_a_restart() {
         Some(0)
     );
 }
+
+/// `coevo-worker --log-format json`: its warnings (here: no coordinator to reach) are JSON
+/// objects, one per line.
+#[test]
+fn a_worker_with_json_logs_writes_json_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let nowhere = free_port();
+    let mut w = command("coevo-worker")
+        .args([
+            "--log-format",
+            "json",
+            "--coordinator",
+            &format!("http://127.0.0.1:{nowhere}"),
+        ])
+        .stderr(std::process::Stdio::from(
+            std::fs::File::create(dir.path().join("w.log")).unwrap(),
+        ))
+        .spawn()
+        .unwrap();
+    let log = || std::fs::read_to_string(dir.path().join("w.log")).unwrap_or_default();
+    assert!(wait_until(Duration::from_secs(20), || log().contains("cannot reach")));
+    let _ = w.kill();
+    let _ = w.wait();
+    for line in log().lines() {
+        let v: serde_json::Value =
+            serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"));
+        assert!(v["level"].is_string(), "{line}");
+    }
+}

@@ -70,13 +70,18 @@ fn main() {
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         );
-    if args.log_format == "json" {
+    let json = args.log_format == "json";
+    if json {
         logs.json().init();
     } else {
         logs.init();
     }
     if let Err(e) = main_inner(args) {
-        eprintln!("coevo-worker: error: {e:#}");
+        if json {
+            tracing::error!("{e:#}");
+        } else {
+            eprintln!("coevo-worker: error: {e:#}");
+        }
         let code = match e.downcast_ref::<WorkerError>() {
             Some(WorkerError::Unauthenticated(_)) => 3,
             Some(WorkerError::Refused(_)) => 4,
@@ -189,7 +194,7 @@ fn main_inner(args: Args) -> Result<()> {
                     _ = term.recv() => {}
                     _ = tokio::signal::ctrl_c() => {}
                 }
-                eprintln!("coevo-worker: second signal: exiting now");
+                tracing::warn!("second signal: exiting now");
                 std::process::exit(130);
             });
         };
@@ -200,7 +205,10 @@ fn main_inner(args: Args) -> Result<()> {
     // otherwise wait for its blocking thread.
     runtime.shutdown_timeout(Duration::from_millis(500));
     if ran? == Ended::Drained && exit_code_on_stop != 0 {
-        eprintln!("coevo-worker: drained before the study was complete: exit {exit_code_on_stop}");
+        tracing::warn!(
+            code = exit_code_on_stop,
+            "drained before the study was complete"
+        );
         std::process::exit(i32::from(exit_code_on_stop));
     }
     Ok(())
