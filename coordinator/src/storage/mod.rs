@@ -311,9 +311,17 @@ impl Store {
         let foreign = || StoreError::Foreign {
             path: path.to_path_buf(),
         };
+        // Only "not a database" means a foreign file; any other failure (busy, a read-only
+        // directory that cannot hold WAL's shared-memory file, ...) is said as it is.
         let app: i64 = conn
             .query_row("PRAGMA application_id", [], |r| r.get(0))
-            .map_err(|_| foreign())?;
+            .map_err(|source| match source.sqlite_error_code() {
+                Some(rusqlite::ErrorCode::NotADatabase) | None => foreign(),
+                Some(_) => StoreError::Sqlite {
+                    path: path.to_path_buf(),
+                    source,
+                },
+            })?;
         if app != schema::APPLICATION_ID {
             return Err(foreign());
         }
