@@ -78,6 +78,17 @@ pub fn stored(db: &Path) -> usize {
     export(db).lines().count().saturating_sub(1)
 }
 
+/// `coevo status --db DB --json`, parsed (it must succeed).
+pub fn status_json(db: &Path) -> serde_json::Value {
+    let out = coevo(&["status", "--db", &db.to_string_lossy(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("coevo status --json prints JSON")
+}
+
 /// Runs `coevo ARGS --threads 2 --quiet --db DIR/NAME.sqlite` on this machine alone and
 /// returns its export: a reference for the distributed runs.
 pub fn local_export(dir: &Path, name: &str, args: &[&str]) -> String {

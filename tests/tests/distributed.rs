@@ -580,13 +580,7 @@ fn the_metrics_endpoint_serves_coevo_series_while_a_study_runs() {
     let mut worker = start_worker(port, &token);
     assert!(wait_until(LONG, || stored(&db) >= 3), "no progress");
     // `coevo status` reads the WAL-mode database beside its writer.
-    let out = coevo(&["status", "--db", &db.to_string_lossy(), "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let status: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let status = status_json(&db);
     assert!(status["individuals"].as_u64().unwrap() >= 3, "{status}");
     assert_eq!(status["complete"], false);
     // The gauges follow the dispatch once a second.

@@ -96,13 +96,7 @@ fn the_slurm_scripts_run_a_study_through_a_wall_time_signal_to_the_local_results
         assert_eq!(mode & 0o077, 0, "the token is readable only by its owner");
     }
     // `coevo status` while the study runs (read-only, beside the writer).
-    let out = coevo(&["status", "--db", &db.to_string_lossy(), "--json"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let status: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let status = status_json(&db);
     assert_eq!(status["runs"].as_array().unwrap().len(), 8);
     assert_eq!(status["running"], true, "{status}");
     assert!(status["eta_seconds"].as_f64().unwrap() > 0.0, "{status}");

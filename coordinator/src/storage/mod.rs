@@ -177,16 +177,16 @@ impl Store {
         }
     }
 
-    fn connect(path: &Path) -> Result<Connection, StoreError> {
-        let conn = Connection::open(path).map_err(|source| StoreError::Sqlite {
+    /// Opens `path` with `flags`. Every connection waits for another's lock instead of
+    /// failing: a reader for the writer's transaction, and the writer for a reader (`coevo
+    /// status`, `coevo export`) in rollback-journal mode.
+    fn connect(path: &Path, flags: rusqlite::OpenFlags) -> Result<Connection, StoreError> {
+        let failed = |source| StoreError::Sqlite {
             path: path.to_path_buf(),
             source,
-        })?;
-        conn.busy_timeout(BUSY_TIMEOUT)
-            .map_err(|source| StoreError::Sqlite {
-                path: path.to_path_buf(),
-                source,
-            })?;
+        };
+        let conn = Connection::open_with_flags(path, flags).map_err(failed)?;
+        conn.busy_timeout(BUSY_TIMEOUT).map_err(failed)?;
         Ok(conn)
     }
 
@@ -239,7 +239,7 @@ impl Store {
                 path: path.to_path_buf(),
             });
         }
-        let mut conn = Store::connect(path)?;
+        let mut conn = Store::connect(path, rusqlite::OpenFlags::default())?;
         conn.query_row(
             &format!("PRAGMA journal_mode = {}", journal.name()),
             [],
@@ -295,19 +295,7 @@ impl Store {
         } else {
             rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE
         };
-        let mut conn =
-            Connection::open_with_flags(path, access | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)
-                .map_err(|source| StoreError::Sqlite {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        // A reader waits for the writer's transaction instead of failing, and the writer for
-        // a reader (`coevo status`, `coevo export`) in rollback-journal mode.
-        conn.busy_timeout(BUSY_TIMEOUT)
-            .map_err(|source| StoreError::Sqlite {
-                path: path.to_path_buf(),
-                source,
-            })?;
+        let mut conn = Store::connect(path, access | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX)?;
         let foreign = || StoreError::Foreign {
             path: path.to_path_buf(),
         };
