@@ -18,7 +18,7 @@
 
 use coevo_common::evaluate::Job;
 use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
-use std::collections::{HashMap, VecDeque};
+use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
 /// A job's id on the wire: a digest of the job's run, individual and bytes, so it is the same
@@ -197,6 +197,11 @@ pub struct JobQueue {
     entries: HashMap<JobId, Entry>,
     order: VecDeque<JobId>,
     earlier: HashMap<JobId, (WorkerId, u64)>,
+    /// The jobs each worker holds a lease of (every `Running` entry, by its worker): a
+    /// heartbeat or a departure touches its worker's jobs only, not the whole batch (at 1,000
+    /// workers heartbeating twice a second over a 48,000-job batch, a scan per heartbeat was
+    /// the coordinator's bottleneck).
+    held: HashMap<WorkerId, BTreeSet<JobId>>,
     lease_expiries: u64,
     requeues: u64,
 }
@@ -222,6 +227,7 @@ impl JobQueue {
             }
         }
         self.order.clear();
+        self.held.clear();
         for q in jobs {
             self.order.push_back(q.id);
             self.entries.insert(
@@ -301,6 +307,7 @@ impl JobQueue {
                 continue;
             }
             out.push(Self::grant(e, id, worker, now, expires));
+            self.held.entry(worker.to_string()).or_default().insert(id);
         }
         for id in skipped.into_iter().rev() {
             self.order.push_front(id);
@@ -323,8 +330,21 @@ impl JobQueue {
         }
     }
 
+    /// Takes `id` out of its lease holder's index (its state is leaving `Running`).
+    fn unhold(held: &mut HashMap<WorkerId, BTreeSet<JobId>>, id: JobId, state: &JobState) {
+        if let JobState::Running { worker, .. } = state
+            && let Some(set) = held.get_mut(worker)
+        {
+            set.remove(&id);
+            if set.is_empty() {
+                held.remove(worker);
+            }
+        }
+    }
+
     fn requeue(&mut self, id: JobId) {
         if let Some(e) = self.entries.get_mut(&id) {
+            Self::unhold(&mut self.held, id, &e.state);
             e.state = JobState::Queued;
             // Lost work goes first: it is the oldest.
             self.order.push_front(id);
@@ -344,23 +364,26 @@ impl JobQueue {
         missing_after: Duration,
     ) -> Vec<JobId> {
         let mut missing = Vec::new();
-        for (id, e) in &mut self.entries {
-            if let JobState::Running {
-                worker: w,
-                leased_at,
-                expires: until,
+        let listed: BTreeSet<JobId> = running.iter().copied().collect();
+        for id in self.held.get(worker).into_iter().flatten() {
+            if let Some(Entry {
+                state:
+                    JobState::Running {
+                        leased_at,
+                        expires: until,
+                        ..
+                    },
                 ..
-            } = &mut e.state
-                && w == worker
+            }) = self.entries.get_mut(id)
             {
-                if running.contains(id) {
+                if listed.contains(id) {
                     *until = (*until).max(expires);
                 } else if now.saturating_duration_since(*leased_at) > missing_after {
                     missing.push(*id);
                 }
             }
         }
-        missing.sort_unstable();
+        // (Sorted already: the index is ordered.)
         for &id in &missing {
             self.requeue(id);
         }
@@ -385,21 +408,18 @@ impl JobQueue {
 
     /// Queues again every lease `worker` holds (it left or was lost); returns them.
     pub fn release(&mut self, worker: &str) -> Vec<JobId> {
-        let mut held = self.held_by(worker);
-        held.sort_unstable();
+        let held = self.held_by(worker);
         for &id in &held {
             self.requeue(id);
         }
         held
     }
 
-    /// The jobs leased to `worker`.
+    /// The jobs leased to `worker`, in id order.
     pub fn held_by(&self, worker: &str) -> Vec<JobId> {
-        self.entries
-            .iter()
-            .filter(|(_, e)| matches!(&e.state, JobState::Running { worker: w, .. } if w == worker))
-            .map(|(id, _)| *id)
-            .collect()
+        self.held
+            .get(worker)
+            .map_or_else(Vec::new, |set| set.iter().copied().collect())
     }
 
     /// Moves every lease's expiry to at least `until` (after the coordinator itself stalled,
@@ -451,6 +471,7 @@ impl JobQueue {
                         tracing::error!(job = id, error = %m, "a queued brain does not decode")
                     }
                 }
+                Self::unhold(&mut self.held, id, &e.state);
                 e.state = JobState::Done {
                     worker: worker.to_string(),
                     digest,
@@ -508,6 +529,7 @@ impl JobQueue {
         if workers.len() >= rule.workers
             || (nobody_left && (deterministic || e.failures.len() >= rule.failures))
         {
+            Self::unhold(&mut self.held, id, &e.state);
             e.state = JobState::Failed;
             let first = &e.failures[0].failure;
             if e.failures.len() == 1 {
@@ -839,5 +861,83 @@ mod tests {
         q.extend_all(t0 + 10 * S);
         assert!(q.expire(t0 + 5 * S).is_empty());
         assert_eq!(q.expire(t0 + 11 * S).len(), 2);
+    }
+
+    impl JobQueue {
+        /// The per-worker index equals what a scan of the batch finds.
+        fn check_index(&self) {
+            let mut scanned: HashMap<WorkerId, BTreeSet<JobId>> = HashMap::new();
+            for (id, e) in &self.entries {
+                if let JobState::Running { worker, .. } = &e.state {
+                    scanned.entry(worker.clone()).or_default().insert(*id);
+                }
+            }
+            assert_eq!(scanned, self.held);
+        }
+    }
+
+    #[test]
+    fn the_index_of_held_leases_follows_every_transition() {
+        // A seeded walk through every operation that moves a job in or out of `Running`.
+        let t0 = Instant::now();
+        let workers = ["a", "b", "c"];
+        let f = JobFailure::new(FailureKind::Panic, "crash");
+        let mut q = queue(24);
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = |n: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % n
+        };
+        let mut leased: Vec<(String, Lease)> = Vec::new();
+        let mut kinds = [0usize; 7];
+        for step in 0..3000u64 {
+            let now = t0 + Duration::from_millis(step * 10);
+            let w = workers[next(3) as usize];
+            let kind = next(7) as usize;
+            kinds[kind] += 1;
+            match kind {
+                0 | 1 => {
+                    let n = 1 + next(4) as usize;
+                    for l in q.lease_t(w, n, now, now + S) {
+                        leased.push((w.to_string(), l));
+                    }
+                }
+                2 => {
+                    let listed: Vec<JobId> = leased
+                        .iter()
+                        .filter(|(h, l)| h == w && l.id % 3 != step % 3)
+                        .map(|(_, l)| l.id)
+                        .collect();
+                    q.renew(w, &listed, now, now + S, Duration::from_millis(30));
+                }
+                3 => {
+                    q.expire(now);
+                }
+                4 => {
+                    q.release(w);
+                }
+                5 if !leased.is_empty() => {
+                    let (h, l) = leased.swap_remove(next(leased.len() as u64) as usize);
+                    let ev = evaluated(&q, l.id);
+                    q.complete(&h, l.id, step, ev);
+                }
+                6 if !leased.is_empty() => {
+                    let (h, l) = leased.swap_remove(next(leased.len() as u64) as usize);
+                    q.fail(&h, l.id, l.attempt, f.clone(), RULE, AB);
+                }
+                _ => {}
+            }
+            q.check_index();
+            if q.counts().queued + q.counts().running == 0 {
+                q = queue(24);
+                leased.clear();
+            }
+        }
+        assert!(
+            kinds.iter().all(|&k| k > 300),
+            "every operation ran: {kinds:?}"
+        );
     }
 }
