@@ -142,12 +142,13 @@ pub fn run(
     );
     let start = Instant::now();
     let mut stored = 0usize;
-    evaluator.evaluate(&batch, &mut |i, outcome| {
-        let c = &candidates[i];
-        let evaluated = outcome.map_err(|e| anyhow::anyhow!("{e}"))?;
-        store.insert_individual(
-            run_id,
-            &Individual {
+    evaluator.evaluate(&batch, &mut |group| {
+        // As the driver stores them: a group that arrived together in one transaction.
+        let mut individuals = Vec::with_capacity(group.len());
+        for (i, outcome) in group {
+            let c = &candidates[i];
+            let evaluated = outcome.map_err(|e| anyhow::anyhow!("{e}"))?;
+            individuals.push(Individual {
                 id: c.id,
                 generation: 0,
                 parents: None,
@@ -156,9 +157,11 @@ pub fn run(
                 result: evaluated.result,
                 error: None,
                 cpu_seconds: Some(evaluated.cpu_seconds),
-            },
-        )?;
-        stored += 1;
+            });
+        }
+        let rows: Vec<(i64, &Individual)> = individuals.iter().map(|ind| (run_id, ind)).collect();
+        store.insert_individuals(&rows)?;
+        stored += rows.len();
         Ok::<(), anyhow::Error>(())
     })?;
     let seconds = start.elapsed().as_secs_f64();

@@ -13,7 +13,7 @@
 //! always somewhere (see [`crate::dispatch::queue`]): queued, leased under a lease that
 //! expires unless renewed, done or failed, so a batch ends once its jobs are done.
 
-use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER};
+use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
 use crate::shutdown::StopSignal;
 use coevo_common::evaluate::{Job, evaluate, placeholder};
 pub use coevo_proto::outcome::Evaluated;
@@ -103,14 +103,20 @@ pub enum BatchEnd {
     },
 }
 
+/// At most this many outcomes are handed over in one group.
+pub const MAX_GROUP: usize = 256;
+
 /// Runs batches of jobs.
 pub trait Evaluator {
-    /// Evaluates `jobs`, calling `on_result(index, outcome)` for each as it finishes; stops at
-    /// the first error `on_result` returns and returns it.
+    /// Evaluates `jobs`, calling `on_results` with the outcomes `(index, outcome)` as they
+    /// finish, in groups: a group is what had arrived when the evaluator woke (one outcome
+    /// when they come slowly, up to [`MAX_GROUP`] when they come faster than they are
+    /// stored), so the caller can store a group in one transaction and never holds an outcome
+    /// back to wait for others. Stops at the first error `on_results` returns and returns it.
     fn evaluate<E>(
         &self,
         jobs: &[BatchJob],
-        on_result: &mut dyn FnMut(usize, JobOutcome) -> Result<(), E>,
+        on_results: &mut dyn FnMut(Vec<Outcome>) -> Result<(), E>,
     ) -> Result<BatchEnd, E>;
 }
 
@@ -210,7 +216,7 @@ impl Evaluator for QueueEvaluator {
     fn evaluate<E>(
         &self,
         jobs: &[BatchJob],
-        on_result: &mut dyn FnMut(usize, JobOutcome) -> Result<(), E>,
+        on_results: &mut dyn FnMut(Vec<Outcome>) -> Result<(), E>,
     ) -> Result<BatchEnd, E> {
         if self.stop.is_stopped() {
             // Stopped between batches: nothing of this one is handed out.
@@ -223,9 +229,16 @@ impl Evaluator for QueueEvaluator {
         let mut received = 0;
         let mut at_stop = 0;
         let mut drain_until: Option<Instant> = None;
-        let mut deliver = |i, outcome, received: &mut usize| -> Result<(), E> {
-            *received += 1;
-            on_result(i, outcome).inspect_err(|_| self.dispatch.cancel())
+        // `first` and whatever else has arrived, up to a group.
+        let mut deliver = |first: Outcome, received: &mut usize| -> Result<(), E> {
+            let mut group = vec![first];
+            while group.len() < MAX_GROUP
+                && let Ok(next) = results.try_recv()
+            {
+                group.push(next);
+            }
+            *received += group.len();
+            on_results(group).inspect_err(|_| self.dispatch.cancel())
         };
         while received < jobs.len() {
             if drain_until.is_none() && self.stop.is_stopped() {
@@ -243,8 +256,8 @@ impl Evaluator for QueueEvaluator {
                 let running = self.dispatch.status().jobs.running;
                 if running == 0 || Instant::now() >= until {
                     // Whatever arrived meanwhile is stored too.
-                    while let Ok((i, outcome)) = results.try_recv() {
-                        deliver(i, outcome, &mut received)?;
+                    while let Ok(first) = results.try_recv() {
+                        deliver(first, &mut received)?;
                     }
                     let abandoned = self.dispatch.status().jobs.running;
                     self.dispatch.cancel();
@@ -258,7 +271,7 @@ impl Evaluator for QueueEvaluator {
                 }
             }
             match results.recv_timeout(Duration::from_millis(200)) {
-                Ok((i, outcome)) => deliver(i, outcome, &mut received)?,
+                Ok(first) => deliver(first, &mut received)?,
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => {
                     // Only a cancel drops the sender: the batch is not complete.

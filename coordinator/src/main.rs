@@ -338,7 +338,7 @@ fn experiment_command(
 }
 
 /// Resolves on the first SIGTERM or SIGINT; the second exits the process at once (status
-/// 130). Every stored row is complete either way: each is its own transaction.
+/// 130). Every stored row is complete either way: rows are written in transactions.
 async fn first_signal_then_exit_on_second() {
     coevo_coordinator::shutdown::signal().await;
     tokio::spawn(async {

@@ -1,7 +1,7 @@
 //! Stopping: a [`StopSignal`] that the evaluators and the server watch, set when the
 //! shutdown future given to [`crate::execution::run`] resolves (the binary resolves it on the
 //! first SIGTERM or SIGINT, and exits at once on the second: every stored row is complete, as
-//! each is its own transaction).
+//! rows are written in transactions).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -398,3 +398,67 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
     assert!(!executed.summary.interrupted);
     assert_eq!(exported(&store), reference);
 }
+
+/// Outcomes reach the caller in groups (what had arrived together, at most `MAX_GROUP`), each
+/// job's exactly once; a group is stored all or none.
+#[test]
+fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
+    use coevo_coordinator::dispatch::BatchJob;
+    use coevo_coordinator::evaluator::{Evaluator, MAX_GROUP};
+    use coevo_coordinator::experiment::ea::{self, Individual};
+    let mut c = config();
+    c.population = 700;
+    let (candidates, _) = ea::initial(&c);
+    let batch: Vec<BatchJob> = candidates
+        .iter()
+        .map(|c| BatchJob {
+            run: 1,
+            individual: c.id,
+            job: &c.job,
+        })
+        .collect();
+    let evaluator = QueueEvaluator::new(
+        Dispatch::new(DispatchConfig::default(), 0, 2),
+        2,
+        synthetic(0),
+        StopSignal::new(),
+        Duration::from_secs(10),
+    );
+    let mut seen = vec![0u32; batch.len()];
+    let mut groups = Vec::new();
+    evaluator
+        .evaluate(&batch, &mut |group| {
+            groups.push(group.len());
+            for (i, outcome) in group {
+                assert!(outcome.is_ok());
+                seen[i] += 1;
+            }
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+    assert!(seen.iter().all(|&n| n == 1), "every job exactly once");
+    assert!(
+        groups.iter().all(|&n| (1..=MAX_GROUP).contains(&n)),
+        "{groups:?}"
+    );
+
+    // A group with a row that cannot be stored (its run does not exist) stores nothing.
+    let dir = tempfile::tempdir().unwrap();
+    let store = new_store(dir.path(), "group.sqlite");
+    let individual = |k: usize| Individual {
+        id: candidates[k].id,
+        generation: 0,
+        parents: None,
+        body: candidates[k].job.body.clone(),
+        brain: candidates[k].job.brain.clone(),
+        result: coevo_common::evaluate::placeholder(&candidates[k].job),
+        error: None,
+        cpu_seconds: Some(0.0),
+    };
+    let (a, b) = (individual(0), individual(1));
+    let run = store.runs().unwrap()[0].run_id;
+    assert!(store.insert_individuals(&[(run, &a), (999, &b)]).is_err());
+    assert!(store.individuals(run, &[a.id, b.id]).unwrap().is_empty());
+    store.insert_individuals(&[(run, &a), (run, &b)]).unwrap();
+    assert_eq!(store.individuals(run, &[a.id, b.id]).unwrap().len(), 2);
+}

@@ -159,38 +159,49 @@ pub fn drive<V: Evaluator>(
         // The batch borrows the candidates' jobs; what is stored comes back here and goes
         // into the round after the batch.
         let mut finished: Vec<Option<Individual>> = vec![None; pending.len()];
-        let end = evaluator.evaluate(&jobs, &mut |j, outcome| {
+        let end = evaluator.evaluate(&jobs, &mut |group| {
             let stored_at = Instant::now();
-            let (r, k) = pending[j];
-            let rr = &round[r];
-            let c = &rr.candidates[k];
-            let (result, error, cpu_seconds) = match outcome {
-                Ok(e) => (e.result, None, Some(e.cpu_seconds)),
-                Err(e) => {
-                    summary.failed += 1;
-                    (placeholder(&c.job), Some(e), None)
-                }
-            };
-            let ind = Individual {
-                id: c.id,
-                generation: c.generation,
-                parents: c.parents,
-                body: c.job.body.clone(),
-                brain: c.job.brain.clone(),
-                result,
-                error,
-                cpu_seconds,
-            };
-            store.insert_individual(states[rr.state].record.run_id, &ind)?;
-            summary.evaluated += 1;
-            summary.simulations += ind.result.simulations;
-            progress.job_done(
-                ind.error.is_some(),
-                ind.result.post_fitness,
-                ind.result.simulations,
-                ind.result.simulations as f64 * c.job.config.task.sim_seconds,
-            );
-            finished[j] = Some(ind);
+            let mut individuals = Vec::with_capacity(group.len());
+            for (j, outcome) in group {
+                let (r, k) = pending[j];
+                let rr = &round[r];
+                let c = &rr.candidates[k];
+                let (result, error, cpu_seconds) = match outcome {
+                    Ok(e) => (e.result, None, Some(e.cpu_seconds)),
+                    Err(e) => (placeholder(&c.job), Some(e), None),
+                };
+                let ind = Individual {
+                    id: c.id,
+                    generation: c.generation,
+                    parents: c.parents,
+                    body: c.job.body.clone(),
+                    brain: c.job.brain.clone(),
+                    result,
+                    error,
+                    cpu_seconds,
+                };
+                individuals.push((j, states[rr.state].record.run_id, ind));
+            }
+            // The group that arrived together, in one transaction (storage::insert_individuals).
+            let rows: Vec<(i64, &Individual)> = individuals
+                .iter()
+                .map(|(_, run, ind)| (*run, ind))
+                .collect();
+            store.insert_individuals(&rows)?;
+            for (j, _, ind) in individuals {
+                let (r, k) = pending[j];
+                summary.evaluated += 1;
+                summary.failed += u64::from(ind.error.is_some());
+                summary.simulations += ind.result.simulations;
+                progress.job_done(
+                    ind.error.is_some(),
+                    ind.result.post_fitness,
+                    ind.result.simulations,
+                    ind.result.simulations as f64
+                        * round[r].candidates[k].job.config.task.sim_seconds,
+                );
+                finished[j] = Some(ind);
+            }
             overhead += stored_at.elapsed();
             Ok(())
         })?;
