@@ -18,7 +18,7 @@ use crate::shutdown::StopSignal;
 use crate::storage::{JournalMode, Store, StoreError};
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// How long a coordinator whose study is complete serves at least, so that the workers
 /// polling or reconnecting then are told (and exit).
@@ -476,47 +476,83 @@ pub fn run(
 /// warns.
 const NO_WORKER_WARNING: Duration = Duration::from_secs(30);
 
-/// Logs, every 30 s at info level, the workers and where the jobs are; warns (every 30 s)
-/// while jobs wait and no worker has been connected for 30 s, when only workers evaluate
-/// (`workers_only`), saying how to start one.
+/// What the capacity watch says at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CapacityNote {
+    /// The periodic info line.
+    Capacity,
+    /// Jobs wait and no worker has been connected for this long.
+    NoWorker(Duration),
+}
+
+/// The capacity watch as a state machine (time passed in): an info line every 30 s; while
+/// jobs wait and no worker has been connected for 30 s, when only workers evaluate, a
+/// warning, repeated every 30 s.
+struct CapacityWatch {
+    workers_only: bool,
+    last_seen: Instant,
+    last_warn: Option<Instant>,
+    last_info: Instant,
+}
+
+impl CapacityWatch {
+    fn new(workers_only: bool, now: Instant) -> CapacityWatch {
+        CapacityWatch {
+            workers_only,
+            last_seen: now,
+            last_warn: None,
+            last_info: now,
+        }
+    }
+
+    fn tick(&mut self, now: Instant, s: &crate::dispatch::DispatchStatus) -> Vec<CapacityNote> {
+        let mut notes = Vec::new();
+        if !s.workers.is_empty() {
+            self.last_seen = now;
+        }
+        if now - self.last_info >= NO_WORKER_WARNING {
+            self.last_info = now;
+            notes.push(CapacityNote::Capacity);
+        }
+        let idle = now - self.last_seen;
+        if self.workers_only
+            && s.jobs.queued > 0
+            && idle >= NO_WORKER_WARNING
+            && self.last_warn.is_none_or(|t| now - t >= NO_WORKER_WARNING)
+        {
+            self.last_warn = Some(now);
+            notes.push(CapacityNote::NoWorker(idle));
+        }
+        notes
+    }
+}
+
+/// Logs what the [`CapacityWatch`] says, once a second.
 async fn watch_capacity(dispatch: std::sync::Arc<Dispatch>, bound: SocketAddr, workers_only: bool) {
-    let mut last_seen = tokio::time::Instant::now();
-    let mut last_warn: Option<tokio::time::Instant> = None;
-    let mut last_info = tokio::time::Instant::now();
+    let mut watch = CapacityWatch::new(workers_only, Instant::now());
     loop {
         tokio::time::sleep(Duration::from_secs(1)).await;
         let s = dispatch.status();
-        let now = tokio::time::Instant::now();
-        if !s.workers.is_empty() {
-            last_seen = now;
-        }
-        if now - last_info >= Duration::from_secs(30) {
-            last_info = now;
-            tracing::info!(
-                workers = s.workers.len(),
-                slots = s.workers.iter().map(|w| w.slots).sum::<u32>(),
-                queued = s.jobs.queued,
-                running = s.jobs.running,
-                done = s.jobs.done,
-                failed = s.jobs.failed,
-                "capacity"
-            );
-        }
-        let waiting = s.jobs.queued > 0;
-        if workers_only
-            && waiting
-            && now - last_seen >= NO_WORKER_WARNING
-            && last_warn.is_none_or(|t| now - t >= NO_WORKER_WARNING)
-        {
-            last_warn = Some(now);
-            tracing::warn!(
-                queued = s.jobs.queued,
-                idle_s = (now - last_seen).as_secs(),
-                "no worker has been connected for {} s and {} job(s) wait: start workers with `coevo-worker --coordinator http://HOST:{}` (this machine's address; with the --token-file of this coordinator)",
-                (now - last_seen).as_secs(),
-                s.jobs.queued,
-                bound.port()
-            );
+        for note in watch.tick(Instant::now(), &s) {
+            match note {
+                CapacityNote::Capacity => tracing::info!(
+                    workers = s.workers.len(),
+                    slots = s.workers.iter().map(|w| w.slots).sum::<u32>(),
+                    queued = s.jobs.queued,
+                    running = s.jobs.running,
+                    done = s.jobs.done,
+                    failed = s.jobs.failed,
+                    "capacity"
+                ),
+                CapacityNote::NoWorker(idle) => tracing::warn!(
+                    queued = s.jobs.queued,
+                    idle_s = idle.as_secs(),
+                    "no worker has been connected for {} s and {} job(s) wait: start workers with `coevo-worker --coordinator http://HOST:{}` (this machine's address; with the --token-file of this coordinator)",
+                    idle.as_secs(),
+                    s.jobs.queued,
+                    bound.port()
+                ),
+            }
         }
     }
 }
@@ -534,6 +570,64 @@ mod tests {
             unreachable!()
         };
         ExecutionConfig::try_from(&r.execution)
+    }
+
+    #[test]
+    fn no_worker_for_30_s_while_jobs_wait_is_warned_every_30_s() {
+        use crate::dispatch::{DispatchStatus, WorkerSummary};
+        let t0 = Instant::now();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        let waiting = |workers: usize| {
+            let mut s = DispatchStatus::default();
+            s.jobs.queued = 5;
+            s.workers = vec![WorkerSummary::default(); workers];
+            s
+        };
+        let mut w = CapacityWatch::new(true, t0);
+        assert!(w.tick(at(29), &waiting(0)).is_empty());
+        assert_eq!(
+            w.tick(at(30), &waiting(0)),
+            vec![
+                CapacityNote::Capacity,
+                CapacityNote::NoWorker(Duration::from_secs(30))
+            ]
+        );
+        assert!(
+            w.tick(at(45), &waiting(0)).is_empty(),
+            "not again within 30 s"
+        );
+        assert_eq!(
+            w.tick(at(60), &waiting(0)),
+            vec![
+                CapacityNote::Capacity,
+                CapacityNote::NoWorker(Duration::from_secs(60))
+            ]
+        );
+        // A worker connects: no warning until it has been gone 30 s again.
+        assert!(w.tick(at(61), &waiting(1)).is_empty());
+        assert!(
+            w.tick(at(90), &waiting(0))
+                .iter()
+                .all(|n| *n == CapacityNote::Capacity)
+        );
+        assert_eq!(
+            w.tick(at(91), &waiting(0)),
+            vec![CapacityNote::NoWorker(Duration::from_secs(30))]
+        );
+        // Nothing waiting, or the coordinator's own threads evaluating: no warning.
+        let mut idle = CapacityWatch::new(true, t0);
+        assert!(
+            idle.tick(at(40), &DispatchStatus::default())
+                .iter()
+                .all(|n| *n == CapacityNote::Capacity)
+        );
+        let mut local = CapacityWatch::new(false, t0);
+        assert!(
+            local
+                .tick(at(40), &waiting(0))
+                .iter()
+                .all(|n| *n == CapacityNote::Capacity)
+        );
     }
 
     #[test]

@@ -25,7 +25,7 @@ pub struct WorkerEntry {
 }
 
 /// A worker as the progress display shows it.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct WorkerSummary {
     /// Its id.
     pub id: WorkerId,
