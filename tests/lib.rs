@@ -288,3 +288,49 @@ pub fn token_file(dir: &Path, token: &str) -> PathBuf {
     std::fs::write(&p, token).expect("token file");
     p
 }
+
+/// The Python of a virtual environment with `requirement` (a pip requirement such as
+/// `mujoco==2.3.7`) installed from the package registry, made on first use and kept in
+/// `target/python/NAME` so reruns are fast. Panics (the test fails, it never skips) naming
+/// what could not be done: no `python3`, or pip could not install from the registry.
+pub fn python_venv(name: &str, requirement: &str) -> PathBuf {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = LOCK.lock().unwrap_or_else(|p| p.into_inner());
+    let target = bin_dir().parent().expect("target directory");
+    let venv = target.join("python").join(name);
+    let python = venv.join("bin").join("python");
+    let marker = venv.join("coevo-installed.txt");
+    if std::fs::read_to_string(&marker).is_ok_and(|m| m == requirement) && python.exists() {
+        return python;
+    }
+    let _ = std::fs::remove_dir_all(&venv);
+    let made = Command::new("python3")
+        .args(["-m", "venv"])
+        .arg(&venv)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run python3 to make a venv for {requirement}: {e}"));
+    assert!(
+        made.status.success(),
+        "python3 -m venv {} failed: {}",
+        venv.display(),
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let pip = Command::new(&python)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--disable-pip-version-check",
+            "--quiet",
+            requirement,
+        ])
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run pip in {}: {e}", venv.display()));
+    assert!(
+        pip.status.success(),
+        "cannot install {requirement} from the package registry (is PyPI reachable?): {}",
+        String::from_utf8_lossy(&pip.stderr)
+    );
+    std::fs::write(&marker, requirement).expect("venv marker");
+    python
+}

@@ -74,6 +74,9 @@ fn fmt4(v: [f64; 4]) -> String {
     format!("{} {} {} {}", v[0], v[1], v[2], v[3])
 }
 
+/// MuJoCo's integration step in the exported model (seconds): Revolve2's.
+pub const MUJOCO_TIMESTEP: f64 = 0.001;
+
 /// The MJCF model of `tree`.
 pub fn to_mjcf(
     tree: &BodyTree,
@@ -90,10 +93,13 @@ pub fn to_mjcf(
     let mut out = String::new();
     let _ = writeln!(out, "<mujoco model=\"coevo robot\">");
     let _ = writeln!(out, "  <compiler angle=\"radian\" autolimits=\"true\"/>");
+    // MuJoCo integrates with its own step: the study's (Revolve2's) 1 ms RK4, not rapier's
+    // 1/physics_hz, at which MuJoCo's explicit integration diverges (MuJoCo 4.1 reports a bad
+    // acceleration 0.27 s into a resting "+" robot at 1/45 s Euler). The model, not the
+    // integration, is what the export carries (docs/science.md, "The MuJoCo model").
     let _ = writeln!(
         out,
-        "  <option timestep=\"{}\" gravity=\"0 0 {}\"/>",
-        1.0 / f64::from(physics.physics_hz),
+        "  <option timestep=\"{MUJOCO_TIMESTEP}\" integrator=\"RK4\" gravity=\"0 0 {}\"/>",
         -physics.gravity
     );
     let _ = writeln!(out, "  <worldbody>");
@@ -105,17 +111,21 @@ pub fn to_mjcf(
     write_link(&mut out, &layout, &children, 0, None, 2, physics);
     let _ = writeln!(out, "  </worldbody>");
     let _ = writeln!(out, "  <actuator>");
+    // The servo as a `general` actuator: force = kp * ctrl - kp * q - kd * qdot, clamped to
+    // the torque limit; what MuJoCo 3's `position` with `kv` means, spelled so MuJoCo 2.3
+    // (the version Revolve2 1.2.4 pins, which has no `kv`) loads it too.
     for j in layout.joints() {
         let _ = writeln!(
             out,
-            "    <position name=\"servo{h}\" joint=\"hinge{h}\" kp=\"{}\" kv=\"{}\" forcerange=\"{} {}\" ctrlrange=\"{} {}\"/>",
-            physics.servo_kp,
-            physics.servo_kd,
+            "    <general name=\"servo{h}\" joint=\"hinge{h}\" gaintype=\"fixed\" biastype=\"affine\" gainprm=\"{kp}\" biasprm=\"0 {} {}\" forcerange=\"{} {}\" ctrlrange=\"{} {}\"/>",
+            -physics.servo_kp,
+            -physics.servo_kd,
             -physics.servo_max_torque,
             physics.servo_max_torque,
             -physics.joint_range,
             physics.joint_range,
-            h = j.hinge
+            h = j.hinge,
+            kp = physics.servo_kp
         );
     }
     let _ = writeln!(out, "  </actuator>");

@@ -69,6 +69,9 @@ pub struct Episode {
     pub invalid: bool,
     /// The worst sanity figures over every step, when tracked.
     pub sanity: Option<Sanity>,
+    /// Every control step's servo targets (rad, one per hinge in brain order), when asked
+    /// for ([`Probe::targets`]): what drives the same robot in another engine.
+    pub targets: Vec<Vec<f64>>,
 }
 
 /// Options of an episode that do not change its result.
@@ -76,6 +79,8 @@ pub struct Episode {
 pub struct Probe {
     /// Measure the sanity figures after every step (costs time).
     pub sanity: bool,
+    /// Record every control step's servo targets.
+    pub targets: bool,
 }
 
 /// Simulates `robot` driven by the weight vector `weights` (its brain layout's order).
@@ -107,6 +112,7 @@ pub fn simulate_with(
     let mut sanity = probe.sanity.then(Sanity::default);
     let mut invalid = false;
     let mut steps = 0;
+    let mut recorded = Vec::new();
 
     for step in 0..=total {
         if step % sample_every == 0 || step == total {
@@ -148,6 +154,9 @@ pub fn simulate_with(
                 *target = outputs[i] * range * g;
             }
             scene.set_targets(&targets);
+            if probe.targets {
+                recorded.push(targets.clone());
+            }
             cpg.step(control_dt);
         }
         scene.step();
@@ -171,5 +180,6 @@ pub fn simulate_with(
         steps,
         invalid,
         sanity,
+        targets: recorded,
     }
 }

@@ -158,7 +158,7 @@ fn mjcf_export_carries_the_bodies_joints_and_mass() {
                 .filter(|n| n.has_tag_name("joint") && n.attribute("type") == Some("hinge"))
                 .count();
             assert_eq!(hinges, layout.hinge_links.len());
-            assert_eq!(count("position"), hinges);
+            assert_eq!(count("general"), hinges);
             let mass: f64 = doc
                 .descendants()
                 .filter_map(|n| n.attribute("mass"))

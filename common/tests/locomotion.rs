@@ -34,7 +34,15 @@ fn fixture() -> (Robot, Vec<f64>, Value) {
 }
 
 fn final_xy(robot: &Robot, weights: &[f64], config: &EvalConfig) -> [f64; 2] {
-    let e = simulate(robot, weights, config, Probe { sanity: true });
+    let e = simulate(
+        robot,
+        weights,
+        config,
+        Probe {
+            sanity: true,
+            ..Probe::default()
+        },
+    );
     assert!(!e.invalid);
     let s = e.sanity.unwrap();
     assert!(s.penetration < 5e-3 && s.speed < 3.0, "{s:?}");

@@ -99,7 +99,15 @@ fn check_sanity(name: &str, tree: &BodyTree, shapes: CollisionShapes, brain_seed
             let weights = robot
                 .brain
                 .extract(&BrainGenotype::random(&mut from_u64(brain_seed)));
-            let e = simulate(&robot, &weights, &config, Probe { sanity: true });
+            let e = simulate(
+                &robot,
+                &weights,
+                &config,
+                Probe {
+                    sanity: true,
+                    ..Probe::default()
+                },
+            );
             assert!(!e.invalid, "{name}: invalid");
             assert_sane(name, shapes, e.sanity.unwrap());
         }
@@ -201,6 +209,14 @@ fn a_body_without_hinges_does_not_move() {
         .unwrap();
     let config = EvalConfig::default();
     let robot = Robot::new(&tree, &config).unwrap();
-    let e = simulate(&robot, &[], &config, Probe { sanity: true });
+    let e = simulate(
+        &robot,
+        &[],
+        &config,
+        Probe {
+            sanity: true,
+            ..Probe::default()
+        },
+    );
     assert!(e.fitness.abs() < 1e-3, "{}", e.fitness);
 }

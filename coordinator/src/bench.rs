@@ -62,7 +62,15 @@ pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
         c.validate().map_err(BenchError::Config)?;
         let robot = Robot::new(&tree, &c)?;
         let weights = robot.brain.extract(&random_brain(1));
-        let probed = simulate(&robot, &weights, &c, Probe { sanity: true });
+        let probed = simulate(
+            &robot,
+            &weights,
+            &c,
+            Probe {
+                sanity: true,
+                ..Probe::default()
+            },
+        );
         let mut cpu = Vec::new();
         let mut steps = 0;
         for _ in 0..options.runs.max(1) {

@@ -61,6 +61,10 @@ pub enum Command {
         /// Write the robot's MuJoCo model here.
         #[arg(long)]
         mjcf: Option<PathBuf>,
+        /// Write every hinge's servo target at every control step to this CSV (for
+        /// tools/mujoco_replay.py, which drives the --mjcf model in MuJoCo with them).
+        #[arg(long)]
+        targets: Option<PathBuf>,
     },
     /// Write the study's report: report.html and report.md, every figure as SVG and PNG in
     /// figures/, every table as CSV in tables/ (efficacy, efficiency, learning delta,

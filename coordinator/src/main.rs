@@ -157,6 +157,7 @@ fn run(cli: Cli) -> Result<()> {
             individual,
             trajectory,
             mjcf,
+            targets,
         } => print_json(&coevo_coordinator::replay::run(
             &coevo_coordinator::replay::ReplayOptions {
                 db,
@@ -164,6 +165,7 @@ fn run(cli: Cli) -> Result<()> {
                 individual,
                 trajectory,
                 mjcf,
+                targets,
             },
         )?),
         Command::BenchDispatch {

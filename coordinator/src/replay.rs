@@ -48,6 +48,8 @@ pub struct ReplayOptions {
     pub trajectory: Option<PathBuf>,
     /// Write the MJCF model here.
     pub mjcf: Option<PathBuf>,
+    /// Write the servo targets of every control step here.
+    pub targets: Option<PathBuf>,
 }
 
 /// Replays an individual; returns the report.
@@ -76,13 +78,47 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         &robot,
         &ind.result.learned_weights,
         &config,
-        Probe { sanity: true },
+        Probe {
+            sanity: true,
+            targets: options.targets.is_some(),
+        },
     );
     let hinges = robot.hinges();
     // A body without hinges is never simulated: its fitness is 0 by definition.
     let replayed = if hinges == 0 { 0.0 } else { episode.fitness };
     if let Some(path) = &options.trajectory {
         write_trajectory(path, &episode)?;
+    }
+    let first = episode.samples.first().map_or([0.0; 3], |s| s.position);
+    let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
+    let delta = [last[0] - first[0], last[1] - first[1]];
+    let displacement = delta[0].hypot(delta[1]);
+    if let Some(path) = &options.targets {
+        let figures = json!({
+            "run": options.run,
+            "individual": options.individual,
+            "control_hz": config.control.control_hz,
+            "settle_seconds": 0.0,
+            "rapier_displacement": displacement,
+            "rapier_delta": delta,
+        });
+        let mut csv = format!("# {figures}\nt");
+        for h in 0..hinges {
+            csv.push_str(&format!(",hinge{h}"));
+        }
+        csv.push('\n');
+        let dt = 1.0 / f64::from(config.control.control_hz);
+        for (k, row) in episode.targets.iter().enumerate() {
+            csv.push_str(&format!("{}", k as f64 * dt));
+            for v in row {
+                csv.push_str(&format!(",{v}"));
+            }
+            csv.push('\n');
+        }
+        std::fs::write(path, csv).map_err(|source| EvalCommandError::Write {
+            path: path.clone(),
+            source,
+        })?;
     }
     if let Some(path) = &options.mjcf {
         let xml = to_mjcf(tree, config.physics.collision_shapes, &config.physics).map_err(|e| {
@@ -104,7 +140,8 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         "stored_fitness": stored,
         "replayed_fitness": replayed,
         "reproduced": replayed.to_bits() == stored.to_bits(),
-        "final_position": episode.samples.last().map_or([0.0; 3], |s| s.position),
+        "final_position": last,
+        "displacement": displacement,
         "hinges": hinges,
     }))
 }

@@ -134,7 +134,15 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     };
     let cpu_seconds = thread_cpu_seconds() - start;
     // Replay the (learned) weights with the sanity probe on, outside the timing.
-    let episode = simulate(&robot, &weights, &config, Probe { sanity: true });
+    let episode = simulate(
+        &robot,
+        &weights,
+        &config,
+        Probe {
+            sanity: true,
+            ..Probe::default()
+        },
+    );
     if let Some(path) = &options.trajectory {
         write_trajectory(path, &episode)?;
     }

@@ -347,7 +347,7 @@ fn mjcf_prints_a_mujoco_model() {
     let xml = String::from_utf8_lossy(&out.stdout);
     assert!(xml.starts_with("<mujoco"));
     assert_eq!(xml.matches("type=\"hinge\"").count(), 5);
-    assert_eq!(xml.matches("<position ").count(), 5);
+    assert_eq!(xml.matches("<general ").count(), 5);
 }
 
 #[test]
