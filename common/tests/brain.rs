@@ -21,9 +21,9 @@ fn rows_cover_the_grid_without_the_core() {
     let mut rows = BTreeSet::new();
     for y in -10..=10 {
         for x in -10..=10 {
-            match row_of(x, y) {
-                Some(r) => assert!(rows.insert(r), "row {r} twice"),
-                None => assert_eq!((x, y), (0, 0)),
+            if (x, y) != (0, 0) {
+                let r = row_of(x, y).unwrap();
+                assert!(rows.insert(r), "row {r} twice");
             }
         }
     }
@@ -32,7 +32,65 @@ fn rows_cover_the_grid_without_the_core() {
     assert_eq!(row_of(-10, -10), Some(0));
     assert_eq!(row_of(-1, 0), Some(219));
     assert_eq!(row_of(1, 0), Some(220));
+    // The core's column takes the literal formula's k = 220: the row of (1, 0).
+    assert_eq!(row_of(0, 0), Some(220));
     assert_eq!(row_of(11, 0), None);
+}
+
+#[test]
+fn a_hinge_in_the_cores_column_takes_row_220_and_shares_it_with_cell_1_0() {
+    // front: a rotated hinge at (1,0,0) turns its brick so that its left face points up;
+    // two bricks further a brick at (1,0,1) whose front hinge lands above the core, (0,0,1),
+    // and whose right hinge lands in cell (1, 0) again, two tree edges from it.
+    let t = BodyTree::new(
+        Module::new(ModuleType::Core, 0).with(
+            Face::Front,
+            hinge(1).with(
+                Face::Attachment,
+                brick().with(
+                    Face::Left,
+                    brick().with(
+                        Face::Left,
+                        brick()
+                            .with(Face::Front, hinge(0))
+                            .with(Face::Right, hinge(0)),
+                    ),
+                ),
+            ),
+        ),
+    )
+    .unwrap();
+    let layout = BrainLayout::of(&t).expect("no failure: the hinge has a row");
+    let hs = layout.hinges();
+    let column: Vec<_> = hs.iter().filter(|h| h.cell[..2] == [0, 0]).collect();
+    assert_eq!(column.len(), 1, "{hs:?}");
+    assert!(column[0].cell[2] != 0);
+    assert!(
+        hs.iter().all(|h| h.row == 220),
+        "every hinge is in row 220: {hs:?}"
+    );
+    // One row, one own weight for all of them.
+    assert!(hs.iter().all(|h| h.own == hs[0].own));
+    // The connection between the column hinge and its neighbour in cell (1, 0): owned by the
+    // first in canonical order, in the slot of the offset from it to the other.
+    let c = layout
+        .connections()
+        .iter()
+        .find(|c| hs[c.owner].cell[..2] == [0, 0] || hs[c.other].cell[..2] == [0, 0])
+        .expect("the column hinge is connected");
+    assert!(c.owner < c.other);
+    let (o, p) = (&hs[c.owner], &hs[c.other]);
+    assert_eq!(
+        layout.entries()[c.weight],
+        (
+            220,
+            slot_of(p.cell[0] - o.cell[0], p.cell[1] - o.cell[1]).unwrap()
+        )
+    );
+    assert!(matches!(
+        layout.entries()[c.weight].1,
+        s if s == slot_of(1, 0).unwrap() || s == slot_of(-1, 0).unwrap()
+    ));
 }
 
 #[test]

@@ -89,7 +89,9 @@ fn golden_job() {
     let r = evaluate(&small_job()).unwrap();
     let (pre, post, weights) = bits(&r);
     let digest = weights.iter().fold(0u64, |h, w| h.rotate_left(7) ^ w);
-    assert_eq!(SCIENCE_VERSION, 1);
+    // Version 2 (a hinge in the core's column takes row 220) changes no 2-D body: this job's
+    // numbers are version 1's.
+    assert_eq!(SCIENCE_VERSION, 2);
     assert_eq!(pre, GOLDEN_PRE, "pre-learning fitness {}", r.pre_fitness);
     assert_eq!(
         post, GOLDEN_POST,

@@ -77,7 +77,7 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
         /// An absolute efficiency threshold (m); default: 75% of the highest
-        /// final-generation mean fitness among the conditions.
+        /// final-generation best fitness among the conditions (averaged over runs).
         #[arg(long)]
         efficiency_threshold: Option<f64>,
         /// How many best robots to draw per condition.

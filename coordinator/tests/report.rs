@@ -324,8 +324,21 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         );
     }
 
-    // Efficiency: 75% of the best condition's final mean.
-    let threshold = 0.75 * best_mean;
+    // Efficiency: 75% of the highest final-generation best fitness among the conditions,
+    // averaged over each condition's runs (not the final mean).
+    let best_final_best = efficacy
+        .iter()
+        .map(|row| {
+            let bests: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.condition == row["condition"] && r.body == "evolving")
+                .map(|r| r.generations.values().last().unwrap().1)
+                .collect();
+            mean(&bests)
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(best_final_best > best_mean, "the best is above the mean");
+    let threshold = 0.75 * best_final_best;
     for row in csv(&read(&tables.join("efficiency.csv"))) {
         close(num(&row, "threshold"), threshold, "threshold");
         let reached: Vec<f64> = runs

@@ -1,8 +1,9 @@
-//! The brain genotype (SPEC section 4): a 440 x 14 array of CPG weights on the 2-D brain grid,
+//! The brain genotype (docs/science.md, "The brain genotype"): a 440 x 14 array of CPG weights on the 2-D brain grid,
 //! and the [`BrainLayout`] of one body: which rows and slots it uses, in the learner's order.
 //!
 //! Rows are the cells (x, y) of a 21 x 21 grid over [-10, 10]^2 without the core's cell:
-//! row = (y + 10) * 21 + (x + 10), minus 1 past the core. Slot 0 is a hinge's own weight,
+//! row = (y + 10) * 21 + (x + 10), minus 1 past the core (a hinge in the core's column takes
+//! row 220, see [`row_of`]). Slot 0 is a hinge's own weight,
 //! slots 1-12 a connection to the neighbour at one of twelve (dx, dy) offsets, slot 13 a
 //! connection to a hinge in the same (x, y) column.
 
@@ -38,9 +39,13 @@ pub const OFFSETS: [(i32, i32); 12] = [
 /// The version of the brain's serialised form.
 pub const BRAIN_FORMAT: u32 = 1;
 
-/// The row of brain-grid cell (x, y); None for the core's cell or outside the grid.
+/// The row of brain-grid cell (x, y); None outside the grid. The core's cell (0, 0) has no row
+/// of its own: a hinge in the core's column (above or below the core, a 3-D body) takes the
+/// row the formula gives literally, k = 220 not reduced, which is the row of cell (1, 0)
+/// (docs/science.md, "The brain genotype"; science version 2: before, such a body failed and
+/// was stored with fitness 0).
 pub fn row_of(x: i32, y: i32) -> Option<usize> {
-    if x.abs() > RADIUS || y.abs() > RADIUS || (x == 0 && y == 0) {
+    if x.abs() > RADIUS || y.abs() > RADIUS {
         return None;
     }
     let k = ((y + RADIUS) * (2 * RADIUS + 1) + (x + RADIUS)) as usize;
@@ -210,11 +215,8 @@ pub enum LayoutError {
     /// The tree itself is invalid.
     #[error(transparent)]
     Tree(#[from] crate::body::tree::TreeError),
-    /// A hinge lies outside the 21 x 21 brain grid, or in the core's (x, y) column (a 3-D
-    /// body: above or below the core), which SPEC section 4 gives no row.
-    #[error(
-        "the hinge at `{path}` is at ({x}, {y}), outside the brain grid (x, y in [-10, 10] without the core's cell (0, 0))"
-    )]
+    /// A hinge lies outside the 21 x 21 brain grid.
+    #[error("the hinge at `{path}` is at ({x}, {y}), outside the brain grid (x, y in [-10, 10])")]
     OutsideGrid {
         /// The hinge's path.
         path: String,
@@ -311,6 +313,8 @@ impl BrainLayout {
                 if tree_distance(placed, module_of_hinge[a], module_of_hinge[b]) > 2 {
                     continue;
                 }
+                // The smaller row owns the connection; on equal rows (one column, or a hinge
+                // in the core's column and one in cell (1, 0)) the first in canonical order.
                 let (owner, other) = if hinges[b].row < hinges[a].row {
                     (b, a)
                 } else {

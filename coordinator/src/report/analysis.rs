@@ -19,7 +19,8 @@ pub type RunValues = Vec<(u32, f64)>;
 /// What the tables were computed with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
-    /// An absolute efficiency threshold (None: 75% of the best condition's final mean).
+    /// An absolute efficiency threshold (None: 75% of the best condition's final best,
+    /// averaged over its runs).
     pub efficiency_threshold: Option<f64>,
     /// How many best robots per condition.
     pub best: usize,
@@ -94,14 +95,21 @@ pub fn morphological_intelligence(runs: &[RunSeries], run: &RunSeries) -> Option
     )
 }
 
-/// The efficiency threshold: the given one, or 75% of the highest final-generation mean
-/// fitness among the conditions (evolving bodies; the controls are not conditions of the
-/// study). NaN when there is no run.
+/// The efficiency threshold: the given one, or 75% of the highest final-generation *best*
+/// fitness among the conditions, the best averaged over each condition's runs (evolving
+/// bodies; the controls are not conditions of the study). Efficiency is about finding the
+/// best solution, and a threshold tied to the final *mean* was passed by generation 0's best
+/// robot at small scale (docs/science.md, "Analysis"). NaN when there is no run.
 pub fn threshold(runs: &[RunSeries], options: &Options) -> f64 {
     options.efficiency_threshold.unwrap_or_else(|| {
         let best = present(runs)
             .into_iter()
-            .map(|c| final_means(&runs_of(runs, c)))
+            .map(|c| {
+                runs_of(runs, c)
+                    .iter()
+                    .filter_map(|r| r.final_best())
+                    .collect::<Vec<f64>>()
+            })
             .filter(|v| !v.is_empty())
             .map(|v| summary(&v).mean)
             .fold(f64::NEG_INFINITY, f64::max);

@@ -160,7 +160,7 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
     let threshold_note = match options.efficiency_threshold {
         Some(t) => format!("the given threshold {t} m"),
         None => format!(
-            "75% of the highest final-generation mean fitness among the conditions: {} m",
+            "75% of the highest final-generation best fitness among the conditions (averaged over runs): {} m",
             table::readable_number(threshold)
         ),
     };

@@ -122,6 +122,11 @@ impl RunSeries {
         self.generations.last().map(|g| g.mean_fitness)
     }
 
+    /// Best post-learning fitness of its last completed generation.
+    pub fn final_best(&self) -> Option<f64> {
+        self.generations.last().map(|g| g.max_fitness)
+    }
+
     /// The evaluations until the population's best post-learning fitness first reached
     /// `threshold` (None if it never did).
     pub fn evaluations_to(&self, threshold: f64) -> Option<u64> {
