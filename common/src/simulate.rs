@@ -83,6 +83,49 @@ pub struct Probe {
     pub targets: bool,
 }
 
+/// A robot simulated again with given weights (see [`resimulate`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resimulation {
+    /// The fitness, by the evaluation's rules: 0 for a body without hinges.
+    pub fitness: f64,
+    /// The core's displacement in the floor plane from the first sample to the last (m).
+    pub displacement: f64,
+    /// The hinges.
+    pub hinges: usize,
+    /// The episode (None for a body without hinges: it is never simulated).
+    pub episode: Option<Episode>,
+}
+
+/// Simulates `tree` with `weights` (its brain layout's order) under `config` by the rules the
+/// evaluation applies (a body without hinges has fitness 0 and is not simulated): the one way
+/// `replay`, `fidelity` and the MuJoCo cross-check re-simulate a stored robot, so a stored
+/// fitness is reproduced bit for bit under the run's own configuration.
+pub fn resimulate(
+    tree: &BodyTree,
+    weights: &[f64],
+    config: &EvalConfig,
+    probe: Probe,
+) -> Result<Resimulation, LayoutError> {
+    let robot = Robot::new(tree, config)?;
+    if robot.hinges() == 0 {
+        return Ok(Resimulation {
+            fitness: 0.0,
+            displacement: 0.0,
+            hinges: 0,
+            episode: None,
+        });
+    }
+    let episode = simulate(&robot, weights, config, probe);
+    let first = episode.samples.first().map_or([0.0; 3], |s| s.position);
+    let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
+    Ok(Resimulation {
+        fitness: episode.fitness,
+        displacement: (last[0] - first[0]).hypot(last[1] - first[1]),
+        hinges: robot.hinges(),
+        episode: Some(episode),
+    })
+}
+
 /// Simulates `robot` driven by the weight vector `weights` (its brain layout's order).
 pub fn simulate(robot: &Robot, weights: &[f64], config: &EvalConfig, probe: Probe) -> Episode {
     simulate_with(robot, weights, config, probe, |_, _| {})

@@ -43,6 +43,32 @@ pub enum Command {
     /// Export stored results.
     #[command(subcommand)]
     Export(ExportCommand),
+    /// Re-simulate the best robots of each run with their learned brains under the run's own
+    /// physics (the stored fitness must be reproduced bit for bit) and under a finer setting,
+    /// and print both fitnesses and displacements and the median ratio fine / stored.
+    Fidelity {
+        /// The database.
+        #[arg(long)]
+        db: PathBuf,
+        /// One run (default: every run).
+        #[arg(long)]
+        run: Option<i64>,
+        /// The best robots (valid, with hinges) of each run.
+        #[arg(long, default_value_t = 10)]
+        top: usize,
+        /// The finer setting's physics rate (Hz; the control rate must divide it).
+        #[arg(long, default_value_t = 240)]
+        physics_hz: u32,
+        /// The finer setting's solver iterations.
+        #[arg(long, default_value_t = 4)]
+        solver_iterations: u32,
+        /// The finer setting's colliders: full (every box) or plate.
+        #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
+        collision: CollisionShapes,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Re-simulate a stored individual with its learned brain, check that its fitness is
     /// reproduced bit for bit, and write its trajectory and MJCF model.
     Replay {

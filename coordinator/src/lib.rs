@@ -40,6 +40,7 @@ pub mod evaluator;
 pub mod execution;
 pub mod experiment;
 pub mod export;
+pub mod fidelity;
 pub mod figure_style;
 pub mod json_output;
 pub mod progress;

@@ -151,6 +151,31 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::Fidelity {
+            db,
+            run,
+            top,
+            physics_hz,
+            solver_iterations,
+            collision,
+            json,
+        } => {
+            let report =
+                coevo_coordinator::fidelity::run(&coevo_coordinator::fidelity::FidelityOptions {
+                    db,
+                    run,
+                    top,
+                    physics_hz,
+                    solver_iterations,
+                    collision,
+                })?;
+            if json {
+                print_json(&report)
+            } else {
+                print!("{}", coevo_coordinator::fidelity::table(&report));
+                Ok(())
+            }
+        }
         Command::Replay {
             db,
             run,

@@ -4,7 +4,7 @@
 use crate::robot_eval::{EvalCommandError, write_trajectory};
 use crate::storage::{Store, StoreError};
 use coevo_common::mjcf::to_mjcf;
-use coevo_common::simulate::{Probe, Robot, simulate};
+use coevo_common::simulate::{Probe, resimulate};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -25,6 +25,11 @@ pub enum ReplayError {
     /// The body could not be simulated or a file written.
     #[error(transparent)]
     Eval(#[from] EvalCommandError),
+    /// A trajectory or targets were asked of a body without hinges.
+    #[error(
+        "the robot has no hinges: it is never simulated (fitness 0), so it has no trajectory or servo targets"
+    )]
+    NoHinges,
     /// The replay did not reproduce the stored fitness.
     #[error("replay gave fitness {replayed}, the database holds {stored}: not reproduced")]
     Mismatch {
@@ -73,27 +78,29 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         })?;
     let config = record.config.eval();
     let tree = &ind.result.tree;
-    let robot = Robot::new(tree, &config).map_err(EvalCommandError::from)?;
-    let episode = simulate(
-        &robot,
-        &ind.result.learned_weights,
-        &config,
-        Probe {
-            sanity: true,
-            targets: options.targets.is_some(),
-        },
-    );
-    let hinges = robot.hinges();
-    // A body without hinges is never simulated: its fitness is 0 by definition.
-    let replayed = if hinges == 0 { 0.0 } else { episode.fitness };
-    if let Some(path) = &options.trajectory {
-        write_trajectory(path, &episode)?;
-    }
-    let first = episode.samples.first().map_or([0.0; 3], |s| s.position);
-    let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
+    let probe = Probe {
+        sanity: true,
+        targets: options.targets.is_some(),
+    };
+    let again = resimulate(tree, &ind.result.learned_weights, &config, probe)
+        .map_err(EvalCommandError::from)?;
+    let (replayed, hinges, displacement) = (again.fitness, again.hinges, again.displacement);
+    let episode = match (&again.episode, &options.trajectory, &options.targets) {
+        (Some(e), _, _) => Some(e),
+        (None, None, None) => None,
+        (None, _, _) => return Err(ReplayError::NoHinges),
+    };
+    let first = episode
+        .and_then(|e| e.samples.first())
+        .map_or([0.0; 3], |s| s.position);
+    let last = episode
+        .and_then(|e| e.samples.last())
+        .map_or(first, |s| s.position);
     let delta = [last[0] - first[0], last[1] - first[1]];
-    let displacement = delta[0].hypot(delta[1]);
-    if let Some(path) = &options.targets {
+    if let (Some(path), Some(episode)) = (&options.trajectory, episode) {
+        write_trajectory(path, episode)?;
+    }
+    if let (Some(path), Some(episode)) = (&options.targets, episode) {
         let figures = json!({
             "run": options.run,
             "individual": options.individual,
