@@ -4,7 +4,7 @@
 use crate::robot_eval::{EvalCommandError, write_trajectory};
 use crate::storage::{Store, StoreError};
 use coevo_common::mjcf::to_mjcf;
-use coevo_common::simulate::{Probe, resimulate};
+use coevo_common::simulate::{Probe, Robot, resimulate, simulate};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -25,11 +25,6 @@ pub enum ReplayError {
     /// The body could not be simulated or a file written.
     #[error(transparent)]
     Eval(#[from] EvalCommandError),
-    /// A trajectory or targets were asked of a body without hinges.
-    #[error(
-        "the robot has no hinges: it is never simulated (fitness 0), so it has no trajectory or servo targets"
-    )]
-    NoHinges,
     /// The replay did not reproduce the stored fitness.
     #[error("replay gave fitness {replayed}, the database holds {stored}: not reproduced")]
     Mismatch {
@@ -85,11 +80,16 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
     let again = resimulate(tree, &ind.result.learned_weights, &config, probe)
         .map_err(EvalCommandError::from)?;
     let (replayed, hinges, displacement) = (again.fitness, again.hinges, again.displacement);
-    let episode = match (&again.episode, &options.trajectory, &options.targets) {
-        (Some(e), _, _) => Some(e),
-        (None, None, None) => None,
-        (None, _, _) => return Err(ReplayError::NoHinges),
+    // A body without hinges is not simulated for its fitness (0); asked for its trajectory,
+    // it is simulated standing still.
+    let still = match (&again.episode, &options.trajectory) {
+        (None, Some(_)) => {
+            let robot = Robot::new(tree, &config).map_err(EvalCommandError::from)?;
+            Some(simulate(&robot, &[], &config, probe))
+        }
+        _ => None,
     };
+    let episode = again.episode.as_ref().or(still.as_ref());
     let first = episode
         .and_then(|e| e.samples.first())
         .map_or([0.0; 3], |s| s.position);

@@ -317,3 +317,56 @@ fn replay_reproduces_every_stored_fitness_bit_for_bit() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no individual 99"));
 }
+
+#[test]
+fn fidelity_reproduces_the_best_and_compares_a_finer_setting() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = db(&dir, "a.sqlite");
+    smoke(&a, "2");
+    let out = run_ok(&[
+        "fidelity",
+        "--db",
+        a.to_str().unwrap(),
+        "--top",
+        "3",
+        "--physics-hz",
+        "90",
+        "--solver-iterations",
+        "2",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let robots = v["robots"].as_array().unwrap();
+    assert!(!robots.is_empty() && robots.len() <= 3, "{v}");
+    let mut last = f64::INFINITY;
+    for r in robots {
+        // The run's own physics reproduces the stored fitness exactly (else an error).
+        assert_eq!(r["stored_fitness"], r["replayed_fitness"], "{r}");
+        let stored = r["stored_fitness"].as_f64().unwrap();
+        assert!(stored <= last, "best first: {v}");
+        last = stored;
+        assert!(r["fine_fitness"].as_f64().unwrap().is_finite());
+        assert!(r["run"].as_i64().is_some() && r["id"].as_u64().is_some());
+    }
+    assert!(v["median_fitness_ratio"].as_f64().is_some(), "{v}");
+    assert_eq!(v["fine"]["physics_hz"], 90);
+    // The table form, and a finer setting the control rate does not divide.
+    let table = run_ok(&["fidelity", "--db", a.to_str().unwrap(), "--top", "1"]);
+    assert!(table.contains("median fine / stored fitness"), "{table}");
+    let bad = coevo()
+        .args([
+            "fidelity",
+            "--db",
+            a.to_str().unwrap(),
+            "--physics-hz",
+            "91",
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("control_hz"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
