@@ -96,7 +96,7 @@ pub fn to_mjcf(
     // MuJoCo integrates with its own step: the study's (Revolve2's) 1 ms RK4, not rapier's
     // 1/physics_hz, at which MuJoCo's explicit integration diverges (MuJoCo 4.1 reports a bad
     // acceleration 0.27 s into a resting "+" robot at 1/45 s Euler). The model, not the
-    // integration, is what the export carries (docs/science.md, "The MuJoCo model").
+    // integration, is what the export carries (docs/science.md section 11).
     let _ = writeln!(
         out,
         "  <option timestep=\"{MUJOCO_TIMESTEP}\" integrator=\"RK4\" gravity=\"0 0 {}\"/>",

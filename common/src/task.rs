@@ -1,4 +1,4 @@
-//! Point navigation (SPEC section 5): the targets, when one is reached, the closed-loop
+//! Point navigation (docs/science.md section 5): the targets, when one is reached, the closed-loop
 //! steering, and the fitness of a trajectory of 5 Hz samples.
 
 use crate::config::TaskConfig;

@@ -1,4 +1,4 @@
-//! Hand-worked cases for the traits Revolve2 gets wrong or names differently (MEASURES.md):
+//! Hand-worked cases for the traits Revolve2 gets wrong or names differently (docs/science.md section 9):
 //! symmetry, limbs, and the small-body conventions.
 
 use coevo_common::body::{BodyTree, Face, Module, ModuleType};

@@ -1,4 +1,4 @@
-//! Physical sanity (PHYSICS.md) on the reference robots and on random developed bodies: joints
+//! Physical sanity (docs/science.md section 10) on the reference robots and on random developed bodies: joints
 //! stay together, nothing sinks into the ground, nothing flies, hinges stay in range; a robot
 //! commanded to stand still stays where it was put; a servo settles near its target.
 

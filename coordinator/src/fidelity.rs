@@ -4,7 +4,7 @@
 //! error otherwise: the database and this binary disagree), then under a finer setting
 //! (a higher physics rate, more solver iterations, every box a collider by default). It
 //! prints per robot the stored, replayed and fine fitness and displacement, and the median
-//! ratio of fine to stored fitness (docs/science.md, "Physics and its fidelity").
+//! ratio of fine to stored fitness (docs/science.md section 11).
 
 use crate::storage::{Store, StoreError};
 use coevo_common::config::EvalConfig;

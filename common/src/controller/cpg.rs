@@ -1,4 +1,4 @@
-//! The CPG network (SPEC section 4): one oscillator (x_i, y_i) per hinge,
+//! The CPG network (docs/science.md section 4): one oscillator (x_i, y_i) per hinge,
 //! `dx_i/dt = w_i y_i + sum_j c_ij x_j`, `dy_i/dt = -w_i x_i` with antisymmetric couplings
 //! (c_ab = w, c_ba = -w for a stored connection weight w), integrated by classic RK4, output
 //! `tanh(x_i)`.

@@ -1,5 +1,5 @@
-//! Development: the query mechanisms that turn a body genotype into a body tree (SPEC section
-//! 3).
+//! Development: the query mechanisms that turn a body genotype into a body tree
+//! (docs/science.md section 3).
 //!
 //! A mechanism decides *which* cells to ask the CPPN about and in what order; the CPPN decides
 //! what goes there. Both mechanisms share the [`Growth`] arena (cells, frames, occupancy, the

@@ -1,4 +1,4 @@
-//! Evolution operators (SPEC section 7): parent tournaments, survivor selection and the making
+//! Evolution operators (docs/science.md section 7): parent tournaments, survivor selection and the making
 //! of one offspring. Pure: populations are slices of fitnesses, random streams are injected,
 //! nothing here knows about storage, threads or jobs.
 

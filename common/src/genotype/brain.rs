@@ -1,4 +1,4 @@
-//! The brain genotype (docs/science.md, "The brain genotype"): a 440 x 14 array of CPG weights on the 2-D brain grid,
+//! The brain genotype (docs/science.md section 4): a 440 x 14 array of CPG weights on the 2-D brain grid,
 //! and the [`BrainLayout`] of one body: which rows and slots it uses, in the learner's order.
 //!
 //! Rows are the cells (x, y) of a 21 x 21 grid over [-10, 10]^2 without the core's cell:
@@ -42,7 +42,7 @@ pub const BRAIN_FORMAT: u32 = 1;
 /// The row of brain-grid cell (x, y); None outside the grid. The core's cell (0, 0) has no row
 /// of its own: a hinge in the core's column (above or below the core, a 3-D body) takes the
 /// row the formula gives literally, k = 220 not reduced, which is the row of cell (1, 0)
-/// (docs/science.md, "The brain genotype"; science version 2: before, such a body failed and
+/// (docs/science.md section 4; science version 2: before, such a body failed and
 /// was stored with fitness 0).
 pub fn row_of(x: i32, y: i32) -> Option<usize> {
     if x.abs() > RADIUS || y.abs() > RADIUS {

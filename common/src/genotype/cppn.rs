@@ -1,4 +1,4 @@
-//! The CPPN body genome and its NEAT operators (SPEC section 2).
+//! The CPPN body genome and its NEAT operators (docs/science.md section 2).
 //!
 //! A genome is a list of node genes and link genes. Inputs (x, y, z, depth, bias) are nodes
 //! 0..5, outputs (brick, hinge, empty, rotate-0, rotate-90) nodes 5..10, hidden nodes 10 and
@@ -117,7 +117,7 @@ pub enum GenomeError {
     Invalid(String),
 }
 
-/// Mutation settings of the CPPN (SPEC section 2).
+/// Mutation settings of the CPPN (docs/science.md section 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CppnMutationConfig {

@@ -1,4 +1,4 @@
-//! RevDE (SPEC section 6) as a pure ask/tell state machine over any objective (maximised).
+//! RevDE (docs/science.md section 6) as a pure ask/tell state machine over any objective (maximised).
 //!
 //! [`RevDe::ask`] hands out the next batch of candidates (first the 10 initial rows, then 30
 //! per iteration); [`RevDe::tell`] takes their fitnesses in the same order. The machine owns

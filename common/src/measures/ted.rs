@@ -1,4 +1,4 @@
-//! Tree-edit distance between bodies (SPEC section 8): ordered labelled trees with labels
+//! Tree-edit distance between bodies (docs/science.md section 8): ordered labelled trees with labels
 //! C / B / H, an `e` leaf for every empty face, children in canonical face order, rotation not
 //! labelled, unit costs; computed with Zhang and Shasha's algorithm.
 

@@ -1,4 +1,4 @@
-//! The morphological measures of MEASURES.md: the 8 traits of the paper and the counts behind
+//! The morphological measures of docs/science.md section 9: the 8 traits of the paper and the counts behind
 //! them, all pure functions of the tree and its grid cells.
 
 use crate::body::grid::{Cell, Placed, place};

@@ -1,5 +1,5 @@
 //! The physical layout of a body: every box of every module with its size, mass and world pose
-//! at spawn, grouped into rigid links joined by hinges (PHYSICS.md). Pure geometry, no physics
+//! at spawn, grouped into rigid links joined by hinges (docs/science.md section 10). Pure geometry, no physics
 //! engine: the rapier world ([`super::world`]) and the MJCF export ([`crate::mjcf`]) are both
 //! built from it, so they cannot disagree.
 

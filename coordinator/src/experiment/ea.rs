@@ -1,4 +1,4 @@
-//! The evolutionary algorithm's state and steps (SPEC section 7), pure: the candidates of the
+//! The evolutionary algorithm's state and steps (docs/science.md section 7), pure: the candidates of the
 //! initial population and of each generation's offspring, and the next population. Every
 //! random draw comes from a stream of the run seed keyed by (purpose, generation, index), so
 //! a generation can be remade exactly on resume; nothing here touches storage or threads.

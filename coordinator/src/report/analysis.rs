@@ -1,4 +1,4 @@
-//! The numbers of the report (SPEC section 8) as tables: efficacy with its comparisons,
+//! The numbers of the report (docs/science.md section 8) as tables: efficacy with its comparisons,
 //! efficiency, learning delta and morphological intelligence, diversity, the compute spent,
 //! the settings, the per-generation series behind every figure, the PCA and the best robots.
 //! Every aggregate is over runs: each run contributes one value (its population's mean, or
@@ -99,7 +99,7 @@ pub fn morphological_intelligence(runs: &[RunSeries], run: &RunSeries) -> Option
 /// fitness among the conditions, the best averaged over each condition's runs (evolving
 /// bodies; the controls are not conditions of the study). Efficiency is about finding the
 /// best solution, and a threshold tied to the final *mean* was passed by generation 0's best
-/// robot at small scale (docs/science.md, "Analysis"). NaN when there is no run.
+/// robot at small scale (docs/science.md section 8). NaN when there is no run.
 pub fn threshold(runs: &[RunSeries], options: &Options) -> f64 {
     options.efficiency_threshold.unwrap_or_else(|| {
         let best = present(runs)

@@ -1,4 +1,4 @@
-//! The report's figures (SPEC section 8), each drawn once onto any plotters backend and
+//! The report's figures (docs/science.md section 8), each drawn once onto any plotters backend and
 //! written as SVG and PNG: fitness, learning delta, morphological intelligence, diversity,
 //! the 8 traits, efficiency, the PCA biplots and the best robots. Colours are fixed per
 //! condition ([`Condition::index`]); a panel with no data says so.

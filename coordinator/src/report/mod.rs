@@ -1,4 +1,4 @@
-//! `coevo report`: the study's analysis (SPEC section 8) from its database, as files a
+//! `coevo report`: the study's analysis (docs/science.md section 8) from its database, as files a
 //! researcher can put in a paper and a page they can read.
 //!
 //! * [`study`]: the runs grouped into conditions, with every per-generation series.
@@ -352,7 +352,7 @@ fn sections() -> Vec<(
             "Morphological traits and PCA",
             &["pca"],
             &["traits", "pca_bfs", "pca_random"],
-            "The 8 traits of MEASURES.md per generation, and a PCA of them per query \
+            "The 8 traits of docs/science.md section 9 per generation, and a PCA of them per query \
              mechanism.",
         ),
         (

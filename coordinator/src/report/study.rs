@@ -1,5 +1,5 @@
 //! The study as the report sees it: the runs of a database grouped into conditions, and every
-//! per-run, per-generation series of SPEC section 8 computed from the stored individuals and
+//! per-run, per-generation series of docs/science.md section 8 computed from the stored individuals and
 //! populations. Pure computation over what [`Store`] returns; no drawing, no files.
 
 use crate::storage::{ReportRow, RunRecord, Store, StoreError};
