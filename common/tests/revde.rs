@@ -107,3 +107,89 @@ fn non_finite_fitness_never_wins_and_bad_batches_are_refused() {
     assert!(de.ask().is_none());
     assert!(de.tell(&[0.0]).is_err());
 }
+
+#[test]
+fn the_three_mutants_on_a_hand_worked_example() {
+    // x1 = (1, 0), x2 = (0, 1), x3 = (2, 2), F = 0.5:
+    // y1 = x1 + F (x2 - x3) = (1 - 1, 0 - 0.5)             = (0, -0.5)
+    // y2 = x2 + F (x3 - y1) = (0 + 1, 1 + 1.25)            = (1, 2.25)
+    // y3 = x3 + F (y1 - y2) = (2 - 0.5, 2 - 1.375)         = (1.5, 0.625)
+    let [y1, y2, y3] =
+        coevo_common::learn::revde::reversible_mutants(&[1.0, 0.0], &[0.0, 1.0], &[2.0, 2.0], 0.5);
+    assert_eq!(y1, vec![0.0, -0.5]);
+    assert_eq!(y2, vec![1.0, 2.25]);
+    assert_eq!(y3, vec![1.5, 0.625]);
+}
+
+/// The candidates of one iteration with crossover rate `cr`, and the rows they came from.
+fn one_iteration(cr: f64) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let config = RevDeConfig {
+        population: 4,
+        cr,
+        ..RevDeConfig::default()
+    };
+    let mut de = RevDe::new(&[0.3, -0.7, 1.1], config, from_u64(5));
+    let rows = de.ask().unwrap().to_vec();
+    // Distinct fitnesses in row order, so the kept rows are the initial rows in order.
+    de.tell(&[4.0, 3.0, 2.0, 1.0]).unwrap();
+    (rows, de.ask().unwrap().to_vec())
+}
+
+#[test]
+fn with_cr_1_the_candidates_are_the_mutants_of_rows_i_p_i_q_i() {
+    let (rows, batch) = one_iteration(1.0);
+    assert_eq!(batch.len(), 12, "3 candidates per row");
+    for i in 0..4 {
+        // Some (p, q) makes the three candidates of row i exactly its mutants.
+        let found = (0..4)
+            .flat_map(|p| (0..4).map(move |q| (p, q)))
+            .any(|(p, q)| {
+                let y = coevo_common::learn::revde::reversible_mutants(
+                    &rows[i], &rows[p], &rows[q], 0.5,
+                );
+                batch[3 * i..3 * i + 3] == y[..]
+            });
+        assert!(found, "row {i}: {:?}", &batch[3 * i..3 * i + 3]);
+    }
+}
+
+#[test]
+fn with_cr_0_every_candidate_is_its_parent_and_crossover_mixes_elementwise() {
+    let (rows, batch) = one_iteration(0.0);
+    // y1 takes x1 = row i; y2 and y3 take rows p(i) and q(i): always rows of the population.
+    for i in 0..4 {
+        assert_eq!(batch[3 * i], rows[i]);
+        assert!(rows.contains(&batch[3 * i + 1]) && rows.contains(&batch[3 * i + 2]));
+    }
+    // At CR 0.5 a candidate's elements come from its mutant or its parent, and both occur.
+    let (rows, batch) = one_iteration(0.5);
+    let (mut from_parent, mut from_mutant) = (0, 0);
+    for i in 0..4 {
+        let ok = (0..4)
+            .flat_map(|p| (0..4).map(move |q| (p, q)))
+            .any(|(p, q)| {
+                let y = coevo_common::learn::revde::reversible_mutants(
+                    &rows[i], &rows[p], &rows[q], 0.5,
+                );
+                let x = [&rows[i], &rows[p], &rows[q]];
+                (0..3).all(|m| {
+                    (0..3).all(|k| {
+                        let c = batch[3 * i + m][k];
+                        c == y[m][k] || c == x[m][k]
+                    })
+                })
+            });
+        assert!(ok, "row {i}");
+        for k in 0..3 {
+            if batch[3 * i][k] == rows[i][k] {
+                from_parent += 1;
+            } else {
+                from_mutant += 1;
+            }
+        }
+    }
+    assert!(
+        from_parent > 0 && from_mutant > 0,
+        "{from_parent} {from_mutant}"
+    );
+}

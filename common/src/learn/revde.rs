@@ -117,6 +117,15 @@ fn rank(f: f64) -> f64 {
     if f.is_finite() { f } else { f64::NEG_INFINITY }
 }
 
+/// RevDE's three mutants of (x1, x2, x3) (docs/science.md section 6):
+/// y1 = x1 + F (x2 - x3), y2 = x2 + F (x3 - y1), y3 = x3 + F (y1 - y2), a reversible map.
+pub fn reversible_mutants(x1: &[f64], x2: &[f64], x3: &[f64], f: f64) -> [Vec<f64>; 3] {
+    let y1: Vec<f64> = (0..x1.len()).map(|k| x1[k] + f * (x2[k] - x3[k])).collect();
+    let y2: Vec<f64> = (0..x1.len()).map(|k| x2[k] + f * (x3[k] - y1[k])).collect();
+    let y3: Vec<f64> = (0..x1.len()).map(|k| x3[k] + f * (y1[k] - y2[k])).collect();
+    [y1, y2, y3]
+}
+
 impl<R: Rng> RevDe<R> {
     /// Starts a run from the inherited vector `initial`: row 0 is `initial`, rows 1.. add
     /// N(0, init_sigma) per element.
@@ -216,9 +225,7 @@ impl<R: Rng> RevDe<R> {
             let x1 = &self.rows[i];
             let x2 = &self.rows[p[i]];
             let x3 = &self.rows[q[i]];
-            let y1: Vec<f64> = (0..x1.len()).map(|k| x1[k] + f * (x2[k] - x3[k])).collect();
-            let y2: Vec<f64> = (0..x1.len()).map(|k| x2[k] + f * (x3[k] - y1[k])).collect();
-            let y3: Vec<f64> = (0..x1.len()).map(|k| x3[k] + f * (y1[k] - y2[k])).collect();
+            let [y1, y2, y3] = reversible_mutants(x1, x2, x3, f);
             for (y, x) in [(y1, x1), (y2, x2), (y3, x3)] {
                 let child: Vec<f64> = y
                     .iter()
