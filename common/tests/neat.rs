@@ -53,16 +53,37 @@ proptest! {
     }
 
     #[test]
-    fn crossover_of_a_genome_with_itself_is_itself(seed in any::<u64>(), f in -3.0f64..3.0) {
+    fn crossover_takes_matching_genes_from_both_parents_the_weaker_included(seed in any::<u64>()) {
+        // b is a with every weight perturbed (same structure, so every gene matches) and is
+        // the fitter: each child weight is a's or b's, and both parents contribute.
         let mut tracker = InnovationTracker::new();
         let mut rng = from_u64(seed);
         let config = structural_config();
-        let mut g = BodyGenotype::random(&mut tracker, &config, &mut rng);
+        let mut a = BodyGenotype::random(&mut tracker, &config, &mut rng);
         for _ in 0..30 {
-            g.mutate(&mut tracker, &config, &mut rng);
+            a.mutate(&mut tracker, &config, &mut rng);
         }
-        let child = g.crossover(f, &g, f, &mut rng);
-        prop_assert_eq!(&child, &g);
+        let mut b = a.clone();
+        b.query_seed = a.query_seed.wrapping_add(1);
+        b.cppn.apply(MutationKind::PerturbWeights, &mut tracker, &config, &mut rng);
+        let child = a.crossover(0.0, &b, 1.0, &mut rng);
+        prop_assert_eq!(child.query_seed, b.query_seed, "the seed of the fitter");
+        let (mut from_weak, mut from_fit) = (0, 0);
+        for (l, (la, lb)) in child.cppn.links().iter().zip(a.cppn.links().iter().zip(b.cppn.links())) {
+            prop_assert_eq!(l.innovation, la.innovation);
+            if la.weight == lb.weight {
+                continue;
+            }
+            if l.weight == la.weight {
+                from_weak += 1;
+            } else {
+                prop_assert_eq!(l.weight, lb.weight);
+                from_fit += 1;
+            }
+        }
+        // 25 or more differing genes, each a fair coin: both sides occur (p < 1e-7 to fail).
+        let n = from_weak + from_fit;
+        prop_assert!(n < 25 || (from_weak > 0 && from_fit > 0), "{} from a, {} from b", from_weak, from_fit);
     }
 
     #[test]
@@ -221,7 +242,7 @@ fn corrupt_genomes_are_rejected_with_a_reason() {
         .filter(|n| n.role == NodeRole::Hidden)
         .map(|n| n.id)
         .collect();
-    let mut links = h.links().to_vec();
+    let links = h.links().to_vec();
     let next = links.iter().map(|l| l.innovation).max().unwrap() + 1;
     let mut cyclic = links.clone();
     cyclic.push(coevo_common::genotype::cppn::LinkGene {
@@ -238,8 +259,9 @@ fn corrupt_genomes_are_rejected_with_a_reason() {
     });
     let e = CppnGenome::from_parts(h.nodes().to_vec(), cyclic).unwrap_err();
     assert!(e.to_string().contains("cycle"), "{e}");
-    links.truncate(links.len());
-    assert!(CppnGenome::from_parts(h.nodes().to_vec(), links).is_ok());
+    // Without the two links the same genes are a valid genome again, equal to the original.
+    let back = CppnGenome::from_parts(h.nodes().to_vec(), h.links().to_vec()).unwrap();
+    assert_eq!(back, h);
 
     let e = BodyGenotype::from_json_str("{\"format\":1}").unwrap_err();
     assert!(e.to_string().contains("missing field"), "{e}");
