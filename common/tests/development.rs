@@ -118,3 +118,62 @@ fn the_query_seed_drives_random_query_only() {
         "the query seed changed only {differ} random-query bodies"
     );
 }
+
+/// The initial CPPN (every link weight 0): every output is tanh(0) = 0, so argmax's tie goes
+/// to the first output, brick, rotation 0, for every cell: a hand-built CPPN that says
+/// "brick" everywhere.
+fn all_bricks(query_seed: u64) -> BodyGenotype {
+    let mut tracker = InnovationTracker::new();
+    BodyGenotype {
+        cppn: coevo_common::genotype::cppn::CppnGenome::initial(&mut tracker),
+        query_seed,
+    }
+}
+
+#[test]
+fn bfs_fills_the_body_level_by_level_in_face_order() {
+    let tree = develop(
+        &all_bricks(0),
+        QueryMechanism::Bfs,
+        &DevelopConfig::default(),
+    );
+    // The core's four faces first, then the front brick's front, right and left, then the
+    // right brick's front and right: ten modules. (Depth-first would grow one long arm.)
+    let b = |children: serde_json::Value| serde_json::json!({"type": "brick", "rotation": 0, "children": children});
+    let leaf = serde_json::json!({"type": "brick", "rotation": 0});
+    let expected = serde_json::json!({"type": "core", "rotation": 0, "children": {
+        "front": b(serde_json::json!({"front": leaf, "right": leaf, "left": leaf})),
+        "right": b(serde_json::json!({"front": leaf, "right": leaf})),
+        "back": leaf,
+        "left": leaf,
+    }});
+    let expected = coevo_common::body::BodyTree::from_json(&expected).unwrap();
+    assert_eq!(tree.canonical(), expected.canonical(), "{}", tree.to_json());
+}
+
+#[test]
+fn random_query_picks_among_all_open_sockets_uniformly() {
+    // Core and two bricks: the second brick lands on the first brick (3 of the 6 open
+    // sockets then) with probability 1/2 under a uniform choice among all open sockets; a
+    // parent-first choice would say otherwise.
+    let config = DevelopConfig {
+        max_modules: 3,
+        ..DevelopConfig::default()
+    };
+    let n = 2000;
+    let mut deep = 0;
+    let mut first_face = BTreeMap::new();
+    for seed in 0..n {
+        let tree = develop(&all_bricks(seed), QueryMechanism::Random, &config);
+        assert_eq!(tree.module_count(), 3);
+        let m = measure(&tree, 10).unwrap();
+        deep += usize::from(m.leaves == 1);
+        let placed = place(&tree).unwrap();
+        *first_face.entry(placed[1].cell).or_insert(0) += 1;
+    }
+    let share = deep as f64 / n as f64;
+    // Standard error 0.011: 0.45..0.55 is 4.5 of them.
+    assert!((0.45..0.55).contains(&share), "{share}");
+    // The modules placed on the core are spread over its four faces.
+    assert!(first_face.len() >= 4, "{first_face:?}");
+}
