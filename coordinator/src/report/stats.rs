@@ -1,8 +1,7 @@
 //! The statistics of the study report: means with 95% confidence intervals (+-1.96 standard
 //! errors), Welch's t-test, the Mann-Whitney U test (normal approximation with tie and
-//! continuity corrections), effect sizes, and PCA of standardised traits.
-
-use std::f64::consts::{PI, SQRT_2};
+//! continuity corrections), effect sizes, and PCA of standardised traits. The distributions
+//! come from statrs and the eigendecomposition from nalgebra; the tests hold SciPy's values.
 
 /// Mean, sample standard deviation, standard error and the 95% interval of a sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,100 +59,19 @@ pub struct Test {
     pub effect: f64,
 }
 
-/// ln Gamma (Lanczos, g = 7, n = 9), accurate to ~1e-15 for x > 0.
-fn ln_gamma(x: f64) -> f64 {
-    const G: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        return (PI / (PI * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = G[0];
-    let t = x + 7.5;
-    for (i, g) in G.iter().enumerate().skip(1) {
-        a += g / (x + i as f64);
-    }
-    0.5 * (2.0 * PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
-
-/// The continued fraction of the incomplete beta function (modified Lentz).
-fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
-    let tiny = 1e-300;
-    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
-    let mut c = 1.0;
-    let mut d = 1.0 - qab * x / qap;
-    if d.abs() < tiny {
-        d = tiny;
-    }
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..300 {
-        let m = f64::from(m);
-        let m2 = 2.0 * m;
-        let aa = m * (b - m) * x / ((qam + m2) * (a + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < tiny {
-            d = tiny;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < tiny {
-            c = tiny;
-        }
-        d = 1.0 / d;
-        h *= d * c;
-        let aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2));
-        d = 1.0 + aa * d;
-        if d.abs() < tiny {
-            d = tiny;
-        }
-        c = 1.0 + aa / c;
-        if c.abs() < tiny {
-            c = tiny;
-        }
-        d = 1.0 / d;
-        let del = d * c;
-        h *= del;
-        if (del - 1.0).abs() < 1e-15 {
-            break;
-        }
-    }
-    h
-}
-
-/// The regularised incomplete beta function I_x(a, b).
-pub fn incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    let front =
-        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
-    if x < (a + 1.0) / (a + b + 2.0) {
-        front * beta_cf(a, b, x) / a
-    } else {
-        1.0 - front * beta_cf(b, a, 1.0 - x) / b
-    }
-}
-
-/// Two-sided p-value of Student's t with `df` degrees of freedom.
+/// Two-sided p-value of Student's t with `df` degrees of freedom (statrs).
 pub fn t_two_sided(t: f64, df: f64) -> f64 {
-    incomplete_beta(df / 2.0, 0.5, df / (df + t * t))
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    match StudentsT::new(0.0, 1.0, df) {
+        Ok(d) => 2.0 * d.sf(t.abs()),
+        Err(_) => f64::NAN,
+    }
 }
 
-/// The standard normal CDF.
+/// The standard normal CDF (statrs).
 pub fn normal_cdf(z: f64) -> f64 {
-    0.5 * libm::erfc(-z / SQRT_2)
+    use statrs::distribution::{ContinuousCDF, Normal};
+    Normal::standard().cdf(z)
 }
 
 /// Welch's t-test of the means of `a` and `b`; effect = Cohen's d (pooled sd). NaN p when a
@@ -285,7 +203,7 @@ pub fn pca(rows: &[Vec<f64>]) -> Pca {
             m[i][j] = z.iter().map(|r| r[i] * r[j]).sum::<f64>() / (n.max(2) - 1) as f64;
         }
     }
-    let (values, vectors) = jacobi(m);
+    let (values, vectors) = symmetric_eigen(&m);
     let mut order: Vec<usize> = (0..p).collect();
     order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
     let total: f64 = values.iter().sum();
@@ -324,49 +242,19 @@ pub fn pca(rows: &[Vec<f64>]) -> Pca {
     }
 }
 
-/// Eigenvalues and eigenvectors (columns) of a symmetric matrix by cyclic Jacobi rotations.
-fn jacobi(mut a: Vec<Vec<f64>>) -> (Vec<f64>, Vec<Vec<f64>>) {
+/// Eigenvalues and eigenvectors (`vectors[row][k]` is eigenvector k's row-th element) of a
+/// symmetric matrix (nalgebra's symmetric eigendecomposition).
+fn symmetric_eigen(a: &[Vec<f64>]) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = a.len();
-    let mut v: Vec<Vec<f64>> = (0..n)
-        .map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect())
-        .collect();
-    for _ in 0..100 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i][j] * a[i][j])
-            .sum();
-        if off < 1e-30 {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                if a[p][q].abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for row in a.iter_mut() {
-                    let (akp, akq) = (row[p], row[q]);
-                    row[p] = c * akp - s * akq;
-                    row[q] = s * akp + c * akq;
-                }
-                let (rp, rq) = (a[p].clone(), a[q].clone());
-                for k in 0..n {
-                    a[p][k] = c * rp[k] - s * rq[k];
-                    a[q][k] = s * rp[k] + c * rq[k];
-                }
-                for row in v.iter_mut() {
-                    let (vkp, vkq) = (row[p], row[q]);
-                    row[p] = c * vkp - s * vkq;
-                    row[q] = s * vkp + c * vkq;
-                }
-            }
-        }
+    if n == 0 {
+        return (Vec::new(), Vec::new());
     }
-    ((0..n).map(|i| a[i][i]).collect(), v)
+    let m = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]);
+    let e = m.symmetric_eigen();
+    let vectors = (0..n)
+        .map(|i| (0..n).map(|k| e.eigenvectors[(i, k)]).collect())
+        .collect();
+    (e.eigenvalues.iter().copied().collect(), vectors)
 }
 
 #[cfg(test)]
@@ -396,7 +284,9 @@ mod tests {
     #[test]
     fn t_distribution_matches_scipy() {
         assert!(close(t_two_sided(2.5, 7.3), 0.03965023466560043, 1e-10));
-        assert!(close(normal_cdf(1.96), 0.9750021048517795, 1e-12));
+        let n = normal_cdf(1.96);
+        // statrs's erfc agrees with SciPy's to about 1e-12 (relative).
+        assert!(close(n, 0.9750021048517795, 1e-11), "{n}");
     }
 
     #[test]
