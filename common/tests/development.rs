@@ -153,27 +153,28 @@ fn bfs_fills_the_body_level_by_level_in_face_order() {
 
 #[test]
 fn random_query_picks_among_all_open_sockets_uniformly() {
-    // Core and two bricks: the second brick lands on the first brick (3 of the 6 open
-    // sockets then) with probability 1/2 under a uniform choice among all open sockets; a
-    // parent-first choice would say otherwise.
+    // Core and three bricks. Under a uniform choice among all open sockets the bricks form a
+    // chain core-brick-brick-brick with probability 1/2 x 3/8 = 3/16 (the second brick takes
+    // one of the first brick's 3 sockets out of 6, the third one of the second brick's 3 out of
+    // 8); choosing a parent first and then one of its sockets would give 1/2 x 1/3 = 1/6.
     let config = DevelopConfig {
-        max_modules: 3,
+        max_modules: 4,
         ..DevelopConfig::default()
     };
-    let n = 2000;
-    let mut deep = 0;
+    let n = 40_000;
+    let mut chains = 0;
     let mut first_face = BTreeMap::new();
     for seed in 0..n {
         let tree = develop(&all_bricks(seed), QueryMechanism::Random, &config);
-        assert_eq!(tree.module_count(), 3);
+        assert_eq!(tree.module_count(), 4);
         let m = measure(&tree, 10).unwrap();
-        deep += usize::from(m.leaves == 1);
+        chains += usize::from(m.leaves == 1);
         let placed = place(&tree).unwrap();
         *first_face.entry(placed[1].cell).or_insert(0) += 1;
     }
-    let share = deep as f64 / n as f64;
-    // Standard error 0.011: 0.45..0.55 is 4.5 of them.
-    assert!((0.45..0.55).contains(&share), "{share}");
+    let share = chains as f64 / n as f64;
+    // Standard error 0.002: 3/16 +- 0.008 is 4 of them, and 1/6 is 10 away.
+    assert!((share - 3.0 / 16.0).abs() < 0.008, "{share}");
     // The modules placed on the core are spread over its four faces.
     assert!(first_face.len() >= 4, "{first_face:?}");
 }

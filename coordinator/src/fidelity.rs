@@ -4,7 +4,8 @@
 //! error otherwise: the database and this binary disagree), then under a finer setting
 //! (a higher physics rate, more solver iterations, every box a collider by default). It
 //! prints per robot the stored, replayed and fine fitness and displacement, and the median
-//! ratio of fine to stored fitness (docs/science.md section 11).
+//! ratio of fine to stored fitness over the robots whose stored fitness is positive
+//! (docs/science.md section 11).
 
 use crate::storage::{Store, StoreError};
 use coevo_common::config::EvalConfig;
@@ -144,7 +145,8 @@ pub fn run(options: &FidelityOptions) -> Result<Value, FidelityError> {
             }
             let fine_run =
                 resimulate(&ind.result.tree, weights, &fine, Probe::default()).map_err(body)?;
-            if stored != 0.0 {
+            // A ratio means something for a robot that made progress (fitness > 0) only.
+            if stored > 0.0 {
                 ratios.push(fine_run.fitness / stored);
             }
             robots.push(json!({
@@ -180,9 +182,9 @@ pub fn table(report: &Value) -> String {
     for r in report["robots"].as_array().into_iter().flatten() {
         out.push_str(&format!(
             "{:>4} {:>6} {:>4}  {:>10.4} {:>10.4} {:>10.4}  {:>8.3} {:>8.3}\n",
-            r["run"],
-            r["id"],
-            r["generation"],
+            r["run"].as_i64().unwrap_or(0),
+            r["id"].as_u64().unwrap_or(0),
+            r["generation"].as_u64().unwrap_or(0),
             r["stored_fitness"].as_f64().unwrap_or(f64::NAN),
             r["replayed_fitness"].as_f64().unwrap_or(f64::NAN),
             r["fine_fitness"].as_f64().unwrap_or(f64::NAN),

@@ -114,13 +114,13 @@ fn run(cli: Cli) -> Result<()> {
             })
         }
         Command::Export(ExportCommand::Individuals { db, format }) => {
-            let store = Store::open(&db)?;
+            let store = Store::open_for_reading(&db)?;
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             export::individuals(&store, format, &mut out)?;
             Ok(())
         }
         Command::Export(ExportCommand::Populations { db }) => {
-            let store = Store::open(&db)?;
+            let store = Store::open_for_reading(&db)?;
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             export::populations(&store, &mut out)?;
             Ok(())
@@ -131,7 +131,7 @@ fn run(cli: Cli) -> Result<()> {
             efficiency_threshold,
             best,
         } => {
-            let store = Store::open(&db)?;
+            let store = Store::open_for_reading(&db)?;
             let written = coevo_coordinator::report::write(
                 &store,
                 &out,

@@ -54,7 +54,7 @@ pub struct ReplayOptions {
 
 /// Replays an individual; returns the report.
 pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
-    let store = Store::open(&options.db)?;
+    let store = Store::open_for_reading(&options.db)?;
     let record = store
         .runs()?
         .into_iter()
@@ -82,8 +82,8 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
     let (replayed, hinges, displacement) = (again.fitness, again.hinges, again.displacement);
     // A body without hinges is not simulated for its fitness (0); asked for its trajectory,
     // it is simulated standing still.
-    let still = match (&again.episode, &options.trajectory) {
-        (None, Some(_)) => {
+    let still = match (&again.episode, &options.trajectory, &options.targets) {
+        (None, Some(_), _) | (None, _, Some(_)) => {
             let robot = Robot::new(tree, &config).map_err(EvalCommandError::from)?;
             Some(simulate(&robot, &[], &config, probe))
         }

@@ -428,6 +428,10 @@ fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
     let mut groups = Vec::new();
     evaluator
         .evaluate(&batch, &mut |group| {
+            if groups.is_empty() {
+                // A slow first store: the outcomes that arrive meanwhile come as one group.
+                std::thread::sleep(Duration::from_millis(300));
+            }
             groups.push(group.len());
             for (i, outcome) in group {
                 assert!(outcome.is_ok());
@@ -441,6 +445,7 @@ fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
         groups.iter().all(|&n| (1..=MAX_GROUP).contains(&n)),
         "{groups:?}"
     );
+    assert!(groups.iter().any(|&n| n > 1), "no group: {groups:?}");
 
     // A group with a row that cannot be stored (its run does not exist) stores nothing.
     let dir = tempfile::tempdir().unwrap();

@@ -370,3 +370,66 @@ fn fidelity_reproduces_the_best_and_compares_a_finer_setting() {
         String::from_utf8_lossy(&bad.stderr)
     );
 }
+
+/// Runs a Python sqlite3 statement on `db` (python3 is part of the machine, see README).
+fn sql(db: &std::path::Path, statement: &str) {
+    let status = Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); c.execute(sys.argv[2]); c.commit()",
+            db.to_str().unwrap(),
+            statement,
+        ])
+        .status()
+        .expect("python3");
+    assert!(status.success(), "{statement}");
+}
+
+#[test]
+fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_never_continued() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = db(&dir, "a.sqlite");
+    smoke(&a, "2");
+    let best: serde_json::Value = serde_json::from_str(&run_ok(&[
+        "fidelity",
+        "--db",
+        a.to_str().unwrap(),
+        "--top",
+        "1",
+        "--physics-hz",
+        "90",
+        "--json",
+    ]))
+    .unwrap();
+    let id = best["robots"][0]["id"].as_u64().unwrap();
+    // The best robot's stored fitness, nudged: fidelity refuses to compare.
+    sql(
+        &a,
+        &format!("UPDATE individuals SET post_fitness = post_fitness + 1e-9 WHERE id = {id}"),
+    );
+    let out = coevo()
+        .args(["fidelity", "--db", a.to_str().unwrap(), "--top", "1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not reproduced"), "{err}");
+
+    // A database of science version 1 is read (export, status) but not continued.
+    sql(
+        &a,
+        "UPDATE meta SET value = '1' WHERE key = 'science_version'",
+    );
+    let export = run_ok(&["export", "individuals", "--db", a.to_str().unwrap()]);
+    assert!(export.lines().count() > 1);
+    let out = coevo()
+        .args(["run", "--resume", "--db", a.to_str().unwrap(), "--quiet"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("science version 1"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

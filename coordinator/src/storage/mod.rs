@@ -273,17 +273,25 @@ impl Store {
     /// reads (migrating an older one) and of this science version; a file that fails a check
     /// is left untouched.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
-        Store::open_with(path, false)
+        Store::open_with(path, false, false)
+    }
+
+    /// Opens an existing coevo database to read its results (`export`, `report`, `replay`):
+    /// as [`Store::open`] (an older schema is migrated), but a database of an older science
+    /// version is accepted, with a warning: its results stand as computed, it is only never
+    /// continued.
+    pub fn open_for_reading(path: &Path) -> Result<Store, StoreError> {
+        Store::open_with(path, false, true)
     }
 
     /// Opens an existing coevo database for reading only (`coevo status` while a study
     /// runs): the same checks, nothing written, no migration (a database of an older schema
     /// is refused, naming the command that brings it up to date).
     pub fn open_read_only(path: &Path) -> Result<Store, StoreError> {
-        Store::open_with(path, true)
+        Store::open_with(path, true, true)
     }
 
-    fn open_with(path: &Path, read_only: bool) -> Result<Store, StoreError> {
+    fn open_with(path: &Path, read_only: bool, older_science: bool) -> Result<Store, StoreError> {
         if !path.exists() {
             return Err(StoreError::Sqlite {
                 path: path.to_path_buf(),
@@ -331,7 +339,20 @@ impl Store {
             .optional()
             .map_err(|_| foreign())?;
         let science = science.ok_or_else(foreign)?;
-        if science != SCIENCE_VERSION.to_string() {
+        // Reading a database of an older science version is fine (its results are what they
+        // were; `status`, `report`, `replay` and `fidelity` read them); continuing or mixing it
+        // is not. A newer one is refused either way.
+        let older = science
+            .parse::<u32>()
+            .is_ok_and(|v| (1..SCIENCE_VERSION).contains(&v));
+        if older_science && older {
+            tracing::warn!(
+                db = %path.display(),
+                science_version = %science,
+                current = SCIENCE_VERSION,
+                "reading a database of an older science version: its results stand as computed; replaying a body whose result that version changed does not reproduce it"
+            );
+        } else if science != SCIENCE_VERSION.to_string() {
             return Err(StoreError::ScienceVersion {
                 path: path.to_path_buf(),
                 found: science,
