@@ -1,5 +1,6 @@
 //! The evaluation parameters: development limits, physics, controller, task and learning.
-//! Every default is the paper's (docs/science.md, docs/science.md section 10); every field is a configuration key, and
+//! Every default is the paper's (docs/science.md sections 3 to 6 and 10); every field is a
+//! configuration key, and
 //! [`EvalConfig::validate`] names the key and the allowed range of anything out of range.
 
 use crate::develop::DevelopConfig;
@@ -63,7 +64,7 @@ impl Default for PhysicsConfig {
             servo_kp: 1.0,
             servo_kd: 0.05,
             servo_max_torque: 0.948,
-            // 60 degrees (docs/science.md section 10 writes 1.047197551).
+            // 60 degrees, 1.047197551 rad (docs/science.md section 10).
             joint_range: std::f64::consts::FRAC_PI_3,
             gravity: 9.81,
         }

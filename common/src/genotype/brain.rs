@@ -262,8 +262,9 @@ pub struct Connection {
 /// listed at the first of them), and two connections of one owner at the same offset (possible
 /// in 3-D bodies) share one entry likewise, so that write-back is always well defined. Note
 /// also that because the owner is the hinge with the smaller row, only the offsets (1,0), (1,1),
-/// (0,1), (-1,1), (2,0) and (0,2) ever occur; the other six slots are carried along unused, as
-/// the spec's mapping implies.
+/// (0,1), (-1,1), (2,0) and (0,2) ever occur, and (-1,0) between a hinge in the core's column
+/// and one in cell (1, 0) that comes first (both row 220); the other slots are carried along
+/// unused (docs/science.md section 4).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BrainLayout {
     hinges: Vec<HingeSlot>,

@@ -1,4 +1,4 @@
-//! The experiment configuration: every key of docs/science.md and docs/science.md section 10, in TOML, with the
+//! The experiment configuration: every key of docs/science.md, in TOML, with the
 //! presets `paper`, `quick` and `smoke`. A TOML file is laid over a preset (keys it does not
 //! name keep the preset's value); an unknown key or a value out of range is an error naming the
 //! key.
