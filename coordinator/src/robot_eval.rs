@@ -10,7 +10,7 @@ use coevo_common::evaluate::{EvalError, evaluate_tree};
 use coevo_common::genotype::brain::{BrainGenotype, LayoutError};
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use coevo_common::scene::Sanity;
-use coevo_common::simulate::{Episode, Probe, Robot, simulate};
+use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate};
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -133,22 +133,25 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         (w, f, u64::from(robot.hinges() > 0), e.steps, false)
     };
     let cpu_seconds = thread_cpu_seconds() - start;
-    // Replay the (learned) weights with the sanity probe on, outside the timing.
-    let episode = simulate(
-        &robot,
-        &weights,
-        &config,
-        Probe {
-            sanity: true,
-            ..Probe::default()
-        },
-    );
+    // Replay the (learned) weights with the sanity probe on, outside the timing, by the
+    // evaluation's rules (a body without hinges has fitness 0: docs/science.md section 4); such
+    // a body is simulated standing still only for its trajectory and sanity figures.
+    let probe = Probe {
+        sanity: true,
+        ..Probe::default()
+    };
+    let again = resimulate(&tree, &weights, &config, probe)?;
+    let fitness = again.fitness;
+    let episode = match again.episode {
+        Some(e) => e,
+        None => simulate(&robot, &weights, &config, probe),
+    };
     if let Some(path) = &options.trajectory {
         write_trajectory(path, &episode)?;
     }
     let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
     Ok(json!({
-        "fitness": episode.fitness,
+        "fitness": fitness,
         "pre_fitness": pre_fitness,
         "learned": learned,
         "invalid": episode.invalid,

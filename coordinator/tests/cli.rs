@@ -451,3 +451,17 @@ fn json_logs_make_every_stderr_line_a_json_object() {
         "{stderr}"
     );
 }
+
+#[test]
+fn eval_gives_a_body_without_hinges_fitness_0_as_the_evaluation_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = write(
+        dir.path(),
+        "bricks.json",
+        &serde_json::json!({"type": "core", "children": {"front": {"type": "brick"}}}),
+    );
+    let v = ok_json(&["eval", "--tree", tree.to_str().unwrap(), "--json"]);
+    assert_eq!(v["fitness"].as_f64(), Some(0.0), "{v}");
+    assert_eq!(v["simulations"].as_u64(), Some(0), "{v}");
+    assert_eq!(v["hinges"].as_u64(), Some(0), "{v}");
+}
