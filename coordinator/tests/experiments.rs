@@ -243,7 +243,11 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
         assert!(!out.status.success());
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
-            err.contains("science version 999") && err.contains("science version 1"),
+            err.contains("science version 999")
+                && err.contains(&format!(
+                    "science version {}",
+                    coevo_common::SCIENCE_VERSION
+                )),
             "{err}"
         );
         assert_eq!(std::fs::read(&a).unwrap(), before);
