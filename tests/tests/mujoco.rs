@@ -130,33 +130,16 @@ fn the_mjcf_export_loads_weighs_and_steps_in_mujoco_2_3_and_current() {
 #[test]
 fn a_stored_robot_replays_in_mujoco_with_the_servo_targets_rapier_used() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("run.sqlite");
-    let out = coevo(&[
+    // A smoke run (the harness's; its database is DIR/run.sqlite), and its best robot with
+    // hinges.
+    let individuals = local_export(
+        dir.path(),
         "run",
-        "--preset",
-        "smoke",
-        "--seed",
-        "7",
-        "--threads",
-        "2",
-        "--quiet",
-        "--db",
-        db.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        &["run", "--preset", "smoke", "--seed", "7"],
     );
-    // The best robot with hinges.
-    let robots = coevo(&["export", "individuals", "--db", db.to_str().unwrap()]);
-    assert!(
-        robots.status.success(),
-        "{}",
-        String::from_utf8_lossy(&robots.stderr)
-    );
+    let db = dir.path().join("run.sqlite");
     let (xml, targets) = (dir.path().join("best.xml"), dir.path().join("best.csv"));
-    let best = best_individual(&String::from_utf8_lossy(&robots.stdout));
+    let best = best_individual(&individuals);
     let replayed = coevo(&[
         "replay",
         "--db",
