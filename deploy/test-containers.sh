@@ -75,12 +75,16 @@ RUST_LOG=warn "$BIN/coevo" study --preset smoke --runs "$COEVO_RUNS" --seed "$CO
 "$BIN/coevo" export individuals --db "$TMP/local.sqlite" >"$TMP/local.csv"
 ok "$(( $(wc -l <"$TMP/local.csv") - 1 )) individuals"
 
-step "study 1: the coordinator container and two worker containers (health-gated start)"
+# One study through everything: a health-gated start, a refused worker, a partition, node loss,
+# a drain and a coordinator restart; its results must be byte-identical to the local run's, and
+# the worker still running at the end must exit 0 when the coordinator says the study is done.
+step "the study: the coordinator container and two worker containers (health-gated start)"
 dc up -d --scale worker=2
 [ "$(dc ps -q worker | wc -l)" = 2 ] || fail "two workers expected"
 wait_for 60 "the coordinator to be healthy" healthy "$(coordinator)"
 for w in $(dc ps -q worker); do wait_for 60 "worker $w to be healthy" healthy "$w"; done
 ok "the coordinator's and the workers' health checks pass"
+read -r w1 w2 <<<"$(dc ps -q worker | tr '\n' ' ')"
 
 step "a worker container without the token is refused"
 set +e
@@ -90,21 +94,6 @@ set -e
 [ "$code" = 3 ] || { cat "$TMP/notoken.log" >&2; fail "a worker without the token exited $code, expected 3 (unauthenticated)"; }
 grep -i unauthenticated "$TMP/notoken.log" >/dev/null || fail "the refusal does not say unauthenticated"
 ok "exit 3: $(tail -1 "$TMP/notoken.log")"
-
-step "study 1 completes with results identical to the local run"
-wait_for 600 "the study to finish" exited "$(coordinator)"
-same_as_local study1
-for w in $(dc ps -aq worker); do
-  wait_for 30 "worker $w to exit when the study is complete" exited "$w"
-  [ "$(docker inspect -f '{{.State.ExitCode}}' "$w")" = 0 ] || fail "worker $w exited $(docker inspect -f '{{.State.ExitCode}}' "$w") after the study, expected 0"
-  has "$w" "the study is complete" || fail "worker $w did not say the study is complete"
-done
-ok "the workers exited 0 when the coordinator said the study is complete"
-dc down -v -t 3 >/dev/null 2>&1
-
-step "study 2: the same study through node loss, a partition, a drain and a coordinator restart"
-dc up -d --scale worker=2
-read -r w1 w2 <<<"$(dc ps -q worker | tr '\n' ' ')"
 wait_for 120 "the first results" at_least reported 6
 
 step "partition: worker 1 disconnected for 6 s (its leases expire), then reconnected"
@@ -148,6 +137,10 @@ ok "the coordinator stopped cleanly on SIGTERM (as PID 1) and said how to resume
 wait_for 120 "the new worker to register with the restarted coordinator" sh -c "[ \$(docker logs $w3 2>&1 | grep -c ' registered') -gt $regs ]"
 ok "the workers reconnected"
 wait_for 600 "the study to finish" exited "$(coordinator)"
-same_as_local study2
+same_as_local study
+wait_for 30 "worker 3 to exit when the study is complete" exited "$w3"
+[ "$(docker inspect -f '{{.State.ExitCode}}' "$w3")" = 0 ] || fail "worker 3 exited $(docker inspect -f '{{.State.ExitCode}}' "$w3") after the study, expected 0"
+has "$w3" "the study is complete" || fail "worker 3 did not say the study is complete"
+ok "the worker still running exited 0 when the coordinator said the study is complete"
 
 step "all container checks passed in $(( $(date +%s) - t0 )) s"

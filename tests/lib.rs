@@ -105,18 +105,50 @@ pub fn local_export(dir: &Path, name: &str, args: &[&str]) -> String {
     export(&db)
 }
 
+/// [`local_export`] of `args`, computed once per build of `coevo`: the export is kept in
+/// `target/<profile>/test-references/` under the binary's size and modification time and the
+/// arguments (a `--config` file by its contents), so the tests (and test binaries) that compare
+/// with the same local run run it once between them. A rebuilt binary has a new key, so a reference never outlives the code that
+/// made it; the comparison itself is as strict as ever.
+pub fn reference_export(args: &[&str]) -> String {
+    use std::hash::{Hash, Hasher};
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let binary = bin_dir().join("coevo");
+    let meta = std::fs::metadata(&binary).expect("the coevo binary");
+    let modified = meta
+        .modified()
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0, |d| d.as_nanos());
+    let mut hasher = std::collections::hash_map::DefaultHasher::new();
+    (meta.len(), modified, args).hash(&mut hasher);
+    // A configuration file is part of the key by its contents, not only its path.
+    for pair in args.windows(2).filter(|p| p[0] == "--config") {
+        std::fs::read(pair[1]).unwrap_or_default().hash(&mut hasher);
+    }
+    let dir = bin_dir().join("test-references");
+    let path = dir.join(format!("{:016x}.csv", hasher.finish()));
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        return text;
+    }
+    let scratch = tempfile::tempdir().expect("a temporary directory");
+    let text = local_export(scratch.path(), "reference", args);
+    std::fs::create_dir_all(&dir).expect("the reference cache directory");
+    let part = path.with_extension("part");
+    std::fs::write(&part, &text).expect("write the reference");
+    std::fs::rename(&part, &path).expect("keep the reference");
+    text
+}
+
 /// The local smoke run with seed 7: the reference export.
-pub fn local_reference(dir: &Path) -> String {
-    local_export(dir, "local", &["run", "--preset", "smoke", "--seed", "7"])
+pub fn local_reference() -> String {
+    reference_export(&["run", "--preset", "smoke", "--seed", "7"])
 }
 
 /// The local smoke study (`--runs 1`, seed 7; 8 runs): the reference export.
-pub fn local_study_reference(dir: &Path) -> String {
-    local_export(
-        dir,
-        "local-study",
-        &["study", "--preset", "smoke", "--runs", "1", "--seed", "7"],
-    )
+pub fn local_study_reference() -> String {
+    reference_export(&["study", "--preset", "smoke", "--runs", "1", "--seed", "7"])
 }
 
 /// Where a child's stderr goes: `NAME.log` beside the database (read it with [`log_of`]).

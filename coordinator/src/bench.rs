@@ -8,7 +8,7 @@ use crate::robots::{by_name, random_brain};
 use coevo_common::config::EvalConfig;
 use coevo_common::evaluate::evaluate_tree;
 use coevo_common::genotype::brain::LayoutError;
-use coevo_common::simulate::{Probe, Robot, simulate};
+use coevo_common::simulate::{Probe, Robot, resimulate};
 use serde_json::{Value, json};
 
 /// What to measure.
@@ -38,18 +38,6 @@ pub enum BenchError {
     Config(String),
 }
 
-fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n == 0 {
-        0.0
-    } else if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        0.5 * (xs[n / 2 - 1] + xs[n / 2])
-    }
-}
-
 /// Runs the benchmark; returns the JSON report.
 pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
     let config = &options.config;
@@ -62,24 +50,36 @@ pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
         c.validate().map_err(BenchError::Config)?;
         let robot = Robot::new(&tree, &c)?;
         let weights = robot.brain.extract(&random_brain(1));
-        let probed = simulate(
-            &robot,
+        // Through `resimulate`, the one way every command simulates a robot again (the same
+        // rules as the evaluation: a body without hinges is not simulated and has fitness 0).
+        let probed = resimulate(
+            &tree,
             &weights,
             &c,
             Probe {
                 sanity: true,
                 ..Probe::default()
             },
-        );
+        )?;
+        let Some(probed_episode) = probed.episode else {
+            bodies.push(json!({
+                "robot": name,
+                "modules": tree.module_count(),
+                "hinges": 0,
+                "fitness": probed.fitness,
+                "note": "no hinges: never simulated (fitness 0 by the evaluation's rules)",
+            }));
+            continue;
+        };
         let mut cpu = Vec::new();
         let mut steps = 0;
         for _ in 0..options.runs.max(1) {
             let start = thread_cpu_seconds();
-            let e = simulate(&robot, &weights, &c, Probe::default());
+            let e = resimulate(&tree, &weights, &c, Probe::default())?;
             cpu.push(thread_cpu_seconds() - start);
-            steps = e.steps;
+            steps = e.episode.map_or(0, |e| e.steps);
         }
-        let cpu_median = median(cpu);
+        let cpu_median = crate::report::stats::median(&cpu).unwrap_or(0.0);
         bodies.push(json!({
             "robot": name,
             "modules": tree.module_count(),
@@ -95,8 +95,8 @@ pub fn run(options: &BenchOptions) -> Result<Value, BenchError> {
             "realtime_factor_median": sim_seconds / cpu_median,
             "us_per_step_median": cpu_median / steps.max(1) as f64 * 1e6,
             "fitness": probed.fitness,
-            "invalid": probed.invalid,
-            "sanity": sanity_json(&probed.sanity.unwrap_or_default()),
+            "invalid": probed_episode.invalid,
+            "sanity": sanity_json(&probed_episode.sanity.unwrap_or_default()),
         }));
     }
     let mut report = bodies.first().cloned().unwrap_or_else(|| json!({}));

@@ -109,6 +109,19 @@ pub enum Command {
         /// How many best robots to draw per condition.
         #[arg(long, default_value_t = 10)]
         best: usize,
+        /// How many best robots per condition the Fidelity section simulates again under
+        /// the finer setting (0: leave the section out).
+        #[arg(long, default_value_t = 5)]
+        fidelity_top: usize,
+        /// The Fidelity section's physics rate (Hz; the control rate must divide it).
+        #[arg(long, default_value_t = 240)]
+        fidelity_physics_hz: u32,
+        /// The Fidelity section's solver iterations.
+        #[arg(long, default_value_t = 4)]
+        fidelity_solver_iterations: u32,
+        /// The Fidelity section's colliders: full (every box) or plate.
+        #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
+        fidelity_collision: CollisionShapes,
     },
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.

@@ -7,6 +7,8 @@
 //! ratio of fine to stored fitness over the robots whose stored fitness is positive
 //! (docs/science.md section 11).
 
+use crate::experiment::ea::Individual;
+use crate::report::stats::median;
 use crate::storage::{Store, StoreError};
 use coevo_common::config::EvalConfig;
 use coevo_common::scene::CollisionShapes;
@@ -52,6 +54,49 @@ pub enum FidelityError {
     },
 }
 
+/// The finer physics setting a fidelity check compares against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FineSetting {
+    /// Physics rate (Hz; the control rate must divide it).
+    pub physics_hz: u32,
+    /// Solver iterations.
+    pub solver_iterations: u32,
+    /// Which boxes are colliders.
+    pub collision: CollisionShapes,
+}
+
+impl Default for FineSetting {
+    /// 240 Hz, 4 solver iterations, every box a collider (docs/science.md section 11).
+    fn default() -> FineSetting {
+        FineSetting {
+            physics_hz: 240,
+            solver_iterations: 4,
+            collision: CollisionShapes::Full,
+        }
+    }
+}
+
+impl FineSetting {
+    /// `config` with this setting's physics.
+    pub fn apply(&self, config: &EvalConfig) -> Result<EvalConfig, FidelityError> {
+        let mut fine = config.clone();
+        fine.physics.physics_hz = self.physics_hz;
+        fine.physics.solver_iterations = self.solver_iterations;
+        fine.physics.collision_shapes = self.collision;
+        fine.validate().map_err(FidelityError::Settings)?;
+        Ok(fine)
+    }
+
+    /// The setting as JSON (`physics_hz`, `solver_iterations`, `collision_shapes`).
+    pub fn json(&self) -> Value {
+        json!({
+            "physics_hz": self.physics_hz,
+            "solver_iterations": self.solver_iterations,
+            "collision_shapes": self.collision.to_string(),
+        })
+    }
+}
+
 /// What to check.
 #[derive(Debug, Clone)]
 pub struct FidelityOptions {
@@ -61,36 +106,89 @@ pub struct FidelityOptions {
     pub run: Option<i64>,
     /// The best robots of each run.
     pub top: usize,
-    /// The finer setting's physics rate (Hz).
-    pub physics_hz: u32,
-    /// Its solver iterations.
-    pub solver_iterations: u32,
-    /// Its collision shapes.
-    pub collision: CollisionShapes,
+    /// The finer setting.
+    pub fine: FineSetting,
 }
 
-/// The finer setting of `config`.
-pub fn finer(config: &EvalConfig, options: &FidelityOptions) -> Result<EvalConfig, FidelityError> {
-    let mut fine = config.clone();
-    fine.physics.physics_hz = options.physics_hz;
-    fine.physics.solver_iterations = options.solver_iterations;
-    fine.physics.collision_shapes = options.collision;
-    fine.validate().map_err(FidelityError::Settings)?;
-    Ok(fine)
+/// One robot simulated again under its run's physics and under the finer setting.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotCheck {
+    /// Its run.
+    pub run: i64,
+    /// Its id.
+    pub id: u64,
+    /// The generation it was born in.
+    pub generation: u32,
+    /// The stored post-learning fitness.
+    pub stored_fitness: f64,
+    /// The fitness under the run's own physics (equal to the stored one, bit for bit, when
+    /// this build reproduces the database).
+    pub replayed_fitness: f64,
+    /// The fitness under the finer setting.
+    pub fine_fitness: f64,
+    /// The displacement under the run's own physics (m).
+    pub stored_displacement: f64,
+    /// The displacement under the finer setting (m).
+    pub fine_displacement: f64,
+    /// The finer setting's episode was invalid (the body flew off, a NaN).
+    pub fine_invalid: bool,
 }
 
-/// The median of `v` (NaN when empty).
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
+impl RobotCheck {
+    /// The run's own physics reproduced the stored fitness bit for bit.
+    pub fn reproduced(&self) -> bool {
+        self.replayed_fitness.to_bits() == self.stored_fitness.to_bits()
     }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
+
+    /// Fine / stored fitness, for a robot that made progress (stored fitness > 0) only.
+    pub fn ratio(&self) -> Option<f64> {
+        (self.stored_fitness > 0.0).then(|| self.fine_fitness / self.stored_fitness)
     }
+
+    /// The check as a JSON object (the `robots` entries of `coevo fidelity --json`).
+    pub fn json(&self) -> Value {
+        json!({
+            "run": self.run,
+            "id": self.id,
+            "generation": self.generation,
+            "stored_fitness": self.stored_fitness,
+            "replayed_fitness": self.replayed_fitness,
+            "fine_fitness": self.fine_fitness,
+            "stored_displacement": self.stored_displacement,
+            "fine_displacement": self.fine_displacement,
+            "fine_invalid": self.fine_invalid,
+        })
+    }
+}
+
+/// Simulates `ind` of run `run` again with its learned brain under `config` (the run's own
+/// physics) and under `fine`. A mismatch with the stored fitness is not an error here:
+/// [`RobotCheck::reproduced`] says.
+pub fn check(
+    run: i64,
+    ind: &Individual,
+    config: &EvalConfig,
+    fine: &EvalConfig,
+) -> Result<RobotCheck, FidelityError> {
+    let body = |e: coevo_common::genotype::brain::LayoutError| FidelityError::Body {
+        run,
+        id: ind.id,
+        message: e.to_string(),
+    };
+    let weights = &ind.result.learned_weights;
+    let replayed = resimulate(&ind.result.tree, weights, config, Probe::default()).map_err(body)?;
+    let fine_run = resimulate(&ind.result.tree, weights, fine, Probe::default()).map_err(body)?;
+    Ok(RobotCheck {
+        run,
+        id: ind.id,
+        generation: ind.generation,
+        stored_fitness: ind.result.post_fitness,
+        replayed_fitness: replayed.fitness,
+        fine_fitness: fine_run.fitness,
+        stored_displacement: replayed.displacement,
+        fine_displacement: fine_run.displacement,
+        fine_invalid: fine_run.episode.as_ref().is_some_and(|e| e.invalid),
+    })
 }
 
 /// Runs the check; returns the report (`robots`, `median_fitness_ratio`, the settings).
@@ -109,7 +207,7 @@ pub fn run(options: &FidelityOptions) -> Result<Value, FidelityError> {
     let mut ratios = Vec::new();
     for record in &runs {
         let config = record.config.eval();
-        let fine = finer(&config, options)?;
+        let fine = options.fine.apply(&config)?;
         // Best first among the valid robots with hinges; ties by id, so the choice is the
         // same every time.
         let mut rows: Vec<_> = store
@@ -126,50 +224,23 @@ pub fn run(options: &FidelityOptions) -> Result<Value, FidelityError> {
         let mut candidates = store.individuals(record.run_id, &ids)?;
         candidates.sort_by_key(|i| ids.iter().position(|&x| x == i.id));
         for ind in candidates.into_iter().take(options.top) {
-            let body = |e: coevo_common::genotype::brain::LayoutError| FidelityError::Body {
-                run: record.run_id,
-                id: ind.id,
-                message: e.to_string(),
-            };
-            let weights = &ind.result.learned_weights;
-            let replayed =
-                resimulate(&ind.result.tree, weights, &config, Probe::default()).map_err(body)?;
-            let stored = ind.result.post_fitness;
-            if replayed.fitness.to_bits() != stored.to_bits() {
+            let c = check(record.run_id, &ind, &config, &fine)?;
+            if !c.reproduced() {
                 return Err(FidelityError::Mismatch {
                     run: record.run_id,
                     id: ind.id,
-                    stored,
-                    replayed: replayed.fitness,
+                    stored: c.stored_fitness,
+                    replayed: c.replayed_fitness,
                 });
             }
-            let fine_run =
-                resimulate(&ind.result.tree, weights, &fine, Probe::default()).map_err(body)?;
-            // A ratio means something for a robot that made progress (fitness > 0) only.
-            if stored > 0.0 {
-                ratios.push(fine_run.fitness / stored);
-            }
-            robots.push(json!({
-                "run": record.run_id,
-                "id": ind.id,
-                "generation": ind.generation,
-                "stored_fitness": stored,
-                "replayed_fitness": replayed.fitness,
-                "fine_fitness": fine_run.fitness,
-                "stored_displacement": replayed.displacement,
-                "fine_displacement": fine_run.displacement,
-                "fine_invalid": fine_run.episode.as_ref().is_some_and(|e| e.invalid),
-            }));
+            ratios.extend(c.ratio());
+            robots.push(c.json());
         }
     }
     Ok(json!({
-        "fine": {
-            "physics_hz": options.physics_hz,
-            "solver_iterations": options.solver_iterations,
-            "collision_shapes": options.collision.to_string(),
-        },
+        "fine": options.fine.json(),
         "robots": robots,
-        "median_fitness_ratio": median(ratios),
+        "median_fitness_ratio": median(&ratios).unwrap_or(f64::NAN),
     }))
 }
 
@@ -208,28 +279,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_median_of_odd_and_even_samples() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert!(median(Vec::new()).is_nan());
+    fn a_finer_setting_that_the_control_rate_does_not_divide_is_refused() {
+        let config = crate::experiment::config::Preset::Quick.config().eval();
+        let mut setting = FineSetting::default();
+        let fine = setting.apply(&config).unwrap();
+        assert_eq!(fine.physics.physics_hz, 240);
+        assert_eq!(fine.physics.solver_iterations, 4);
+        assert_eq!(fine.physics.collision_shapes, CollisionShapes::Full);
+        setting.physics_hz = 241;
+        let e = setting.apply(&config).unwrap_err().to_string();
+        assert!(e.contains("control_hz"), "{e}");
     }
 
     #[test]
-    fn a_finer_setting_that_the_control_rate_does_not_divide_is_refused() {
-        let config = crate::experiment::config::Preset::Quick.config().eval();
-        let mut o = FidelityOptions {
-            db: PathBuf::new(),
-            run: None,
-            top: 1,
-            physics_hz: 240,
-            solver_iterations: 4,
-            collision: CollisionShapes::Full,
+    fn a_ratio_only_for_progress_and_reproduction_by_the_bits() {
+        let mut c = RobotCheck {
+            run: 1,
+            id: 2,
+            generation: 0,
+            stored_fitness: 0.5,
+            replayed_fitness: 0.5,
+            fine_fitness: 0.6,
+            stored_displacement: 1.0,
+            fine_displacement: 1.1,
+            fine_invalid: false,
         };
-        let fine = finer(&config, &o).unwrap();
-        assert_eq!(fine.physics.physics_hz, 240);
-        assert_eq!(fine.physics.collision_shapes, CollisionShapes::Full);
-        o.physics_hz = 241;
-        let e = finer(&config, &o).unwrap_err().to_string();
-        assert!(e.contains("control_hz"), "{e}");
+        assert!(c.reproduced());
+        assert!((c.ratio().unwrap() - 1.2).abs() < 1e-12);
+        c.replayed_fitness = f64::from_bits(0.5f64.to_bits() + 1);
+        assert!(!c.reproduced());
+        c.stored_fitness = 0.0;
+        assert_eq!(c.ratio(), None);
+        c.stored_fitness = -0.1;
+        assert_eq!(c.ratio(), None);
     }
 }

@@ -130,6 +130,10 @@ fn run(cli: Cli) -> Result<()> {
             out,
             efficiency_threshold,
             best,
+            fidelity_top,
+            fidelity_physics_hz,
+            fidelity_solver_iterations,
+            fidelity_collision,
         } => {
             let store = Store::open_for_reading(&db)?;
             let written = coevo_coordinator::report::write(
@@ -138,6 +142,12 @@ fn run(cli: Cli) -> Result<()> {
                 &coevo_coordinator::report::analysis::Options {
                     efficiency_threshold,
                     best,
+                    fidelity_top,
+                    fidelity: coevo_coordinator::fidelity::FineSetting {
+                        physics_hz: fidelity_physics_hz,
+                        solver_iterations: fidelity_solver_iterations,
+                        collision: fidelity_collision,
+                    },
                 },
             )?;
             for m in &written.missing {
@@ -165,9 +175,11 @@ fn run(cli: Cli) -> Result<()> {
                     db,
                     run,
                     top,
-                    physics_hz,
-                    solver_iterations,
-                    collision,
+                    fine: coevo_coordinator::fidelity::FineSetting {
+                        physics_hz,
+                        solver_iterations,
+                        collision,
+                    },
                 })?;
             if json {
                 print_json(&report)

@@ -168,6 +168,7 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         "best robots",
         "compute",
         "settings",
+        "fidelity",
     ] {
         assert!(lower.contains(term), "report.html does not mention {term}");
     }
@@ -230,6 +231,7 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         "runs",
         "pca",
         "best_robots",
+        "fidelity",
         "per_generation",
         "parent_distance",
     ] {
@@ -386,6 +388,48 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
             .collect();
         assert_eq!(listed, post[..listed.len()].to_vec(), "{cond}");
         assert_eq!(listed.len(), 10.min(post.len()));
+    }
+
+    // Fidelity: the 5 best robots with hinges of each condition, each stored fitness
+    // reproduced bit for bit (the CSV holds shortest round-trip numbers), the ratio fine /
+    // stored, and the figure on the page.
+    let fidelity = csv(&read(&tables.join("fidelity.csv")));
+    assert!(html.contains("figures/fidelity.png"));
+    for cond in [
+        "BFS Lamarckian",
+        "BFS Darwinian",
+        "Random Lamarckian",
+        "Random Darwinian",
+    ] {
+        let mut post: Vec<f64> = individuals
+            .iter()
+            .filter(|i| {
+                label(&i["query"], &i["system"]) == cond
+                    && i["body"] == "evolving"
+                    && i["invalid"] == "0"
+                    && num(i, "h") > 0.0
+            })
+            .map(|i| num(i, "post_fitness"))
+            .collect();
+        post.sort_by(|a, b| b.total_cmp(a));
+        let rows: Vec<_> = fidelity.iter().filter(|r| r["condition"] == cond).collect();
+        assert_eq!(rows.len(), 5.min(post.len()), "{cond}");
+        let stored: Vec<f64> = rows.iter().map(|r| num(r, "stored_fitness")).collect();
+        assert_eq!(stored, post[..rows.len()].to_vec(), "{cond}");
+        for r in rows {
+            assert_eq!(r["reproduced"], "yes", "{r:?}");
+            assert_eq!(r["replayed_fitness"], r["stored_fitness"], "{r:?}");
+            let stored = num(r, "stored_fitness");
+            if stored > 0.0 {
+                close(
+                    num(r, "ratio"),
+                    num(r, "fine_fitness") / stored,
+                    "fidelity ratio",
+                );
+            } else {
+                assert_eq!(r["ratio"], "", "no ratio without progress: {r:?}");
+            }
+        }
     }
 }
 

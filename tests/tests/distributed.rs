@@ -9,7 +9,7 @@ const LONG: Duration = Duration::from_secs(120);
 #[test]
 fn two_workers_give_the_local_results_even_when_one_is_killed() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_reference(dir.path());
+    let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("d.sqlite");
     let port = free_port();
@@ -77,7 +77,7 @@ fn workers_exit_0_when_the_study_is_complete_unless_they_stay() {
 #[test]
 fn a_restarted_coordinator_is_rejoined_by_its_workers() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_reference(dir.path());
+    let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("r.sqlite");
     let port = free_port();
@@ -121,7 +121,7 @@ fn a_restarted_coordinator_is_rejoined_by_its_workers() {
 #[test]
 fn sigterm_drains_a_worker_its_job_arrives_and_it_exits_0() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_reference(dir.path());
+    let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("t.sqlite");
     let port = free_port();
@@ -204,7 +204,7 @@ fn self_signed(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf
 #[test]
 fn workers_reach_a_tls_coordinator_and_give_the_same_results() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_reference(dir.path());
+    let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let (cert, private) = self_signed(dir.path());
     let db = dir.path().join("tls.sqlite");
@@ -264,16 +264,33 @@ struct EightGenerations {
     coordinator: std::process::Child,
 }
 
+/// The configuration of eight generations, at a path that does not change, so that its
+/// reference run is made once for the three tests that use it (see `reference_export`).
+fn eight_generations_config() -> String {
+    static PATH: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    PATH.get_or_init(|| {
+        let shared = bin_dir().join("test-references");
+        std::fs::create_dir_all(&shared).unwrap();
+        let config = shared.join("gen8.toml");
+        let text = "generations = 8\n";
+        if std::fs::read_to_string(&config).ok().as_deref() != Some(text) {
+            let part = shared.join(format!("gen8.toml.{}", std::process::id()));
+            std::fs::write(&part, text).unwrap();
+            std::fs::rename(&part, &config).unwrap();
+        }
+        config.to_string_lossy().into_owned()
+    })
+    .clone()
+}
+
 impl EightGenerations {
     fn start() -> EightGenerations {
         let dir = tempfile::tempdir().unwrap();
-        let config = dir.path().join("gen8.toml");
-        std::fs::write(&config, "generations = 8\n").unwrap();
-        let config = config.to_string_lossy().into_owned();
+        let config = eight_generations_config();
         let smoke = [
             "run", "--preset", "smoke", "--seed", "7", "--config", &config,
         ];
-        let reference = local_export(dir.path(), "local8", &smoke);
+        let reference = reference_export(&smoke);
         let token = token_file(dir.path(), "s3cret");
         let db = dir.path().join("served.sqlite");
         let port = free_port();
@@ -299,7 +316,7 @@ impl EightGenerations {
 fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
     let dir = tempfile::tempdir().unwrap();
     let started = std::time::Instant::now();
-    let reference = local_study_reference(dir.path());
+    let reference = local_study_reference();
     let local_seconds = started.elapsed().as_secs_f64();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("faulty.sqlite");

@@ -59,7 +59,7 @@ fn garbage(rng: &mut coevo_common::rng::ScienceRng, max: usize) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn refusals_are_clear_and_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_reference(dir.path());
+    let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("p.sqlite");
     let port = free_port();

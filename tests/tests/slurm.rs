@@ -73,7 +73,7 @@ fn worker(dir: &Path, task: u32, cpus: u32) -> Child {
 #[test]
 fn the_slurm_scripts_run_a_study_through_a_wall_time_signal_to_the_local_results() {
     let dir = tempfile::tempdir().unwrap();
-    let reference = local_study_reference(dir.path());
+    let reference = local_study_reference();
     let port = free_port();
     // The array starts first (SLURM may schedule it before the coordinator): the workers wait
     // for the coordinator's address file.

@@ -4,7 +4,7 @@
 //! Every aggregate is over runs: each run contributes one value (its population's mean, or
 //! its final value), and the interval is +-1.96 standard errors over runs.
 
-use super::stats::{Summary, mann_whitney, pca, summary, welch};
+use super::stats::{Summary, mann_whitney, median, pca, summary, welch};
 use super::study::{
     Condition, GenerationPoint, RunSeries, TRAITS, control_of, query_label, system_label,
 };
@@ -24,6 +24,10 @@ pub struct Options {
     pub efficiency_threshold: Option<f64>,
     /// How many best robots per condition.
     pub best: usize,
+    /// How many best robots per condition the Fidelity section simulates again (0: none).
+    pub fidelity_top: usize,
+    /// The Fidelity section's finer physics.
+    pub fidelity: crate::fidelity::FineSetting,
 }
 
 impl Default for Options {
@@ -31,6 +35,8 @@ impl Default for Options {
         Options {
             efficiency_threshold: None,
             best: 10,
+            fidelity_top: 5,
+            fidelity: crate::fidelity::FineSetting::default(),
         }
     }
 }
@@ -284,20 +290,6 @@ pub fn efficiency(runs: &[RunSeries], threshold: f64) -> Table {
         t.push(row);
     }
     t
-}
-
-fn median(xs: &[f64]) -> Option<f64> {
-    if xs.is_empty() {
-        return None;
-    }
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    })
 }
 
 /// Learning delta and morphological intelligence per condition (final generation).

@@ -6,7 +6,8 @@
 use super::analysis::{
     BestRobot, TraitPca, morphological_intelligence, over_runs, run_series, runs_of,
 };
-use super::stats::Summary;
+use super::fidelity::ConditionCheck;
+use super::stats::{Summary, summary};
 use super::study::{Condition, GenerationPoint, RunSeries, TRAITS, query_label, system_label};
 use super::table;
 use crate::body_drawing;
@@ -415,6 +416,63 @@ pub fn per_condition(
         })
         .collect();
     panel(title.into(), y_label, lines, "no runs in the study")
+}
+
+/// Stored against fine fitness of the best robots of each condition (the report's Fidelity
+/// section), one panel per condition, with the line where the finer setting changes nothing.
+pub fn fidelity(checks: &[ConditionCheck]) -> PanelGrid {
+    let panels = Condition::ALL
+        .into_iter()
+        .map(|c| {
+            let points: Vec<(f64, Summary)> = checks
+                .iter()
+                .filter(|k| k.condition == c)
+                .map(|k| (k.check.stored_fitness, summary(&[k.check.fine_fitness])))
+                .collect();
+            // The diagonal over the range of both axes.
+            let values = points.iter().flat_map(|(x, s)| [*x, s.mean]);
+            let diagonal = finite_range(values).map_or_else(Vec::new, |(lo, hi)| {
+                vec![(lo, summary(&[lo])), (hi, summary(&[hi]))]
+            });
+            let lines = vec![
+                Line {
+                    label: "fine = stored".into(),
+                    colour: RGBColor(120, 120, 120),
+                    points: if points.is_empty() {
+                        Vec::new()
+                    } else {
+                        diagonal
+                    },
+                    band: false,
+                    dots: false,
+                    faint: true,
+                },
+                Line {
+                    label: "best robots".into(),
+                    colour: condition_colour(c.index()),
+                    points,
+                    band: false,
+                    dots: true,
+                    faint: false,
+                },
+            ];
+            Panel {
+                title: c.label(),
+                x_label: "stored fitness (m)".into(),
+                y_label: "fine fitness (m)".into(),
+                lines: lines.into_iter().filter(|l| !l.points.is_empty()).collect(),
+                reference: None,
+                empty_note: "no robots of this condition checked".into(),
+                legend: true,
+                integer_x: false,
+            }
+        })
+        .collect();
+    PanelGrid {
+        columns: 2,
+        panels,
+        panel_size: (560, 420),
+    }
 }
 
 /// Diversity per generation.

@@ -5,6 +5,7 @@
 //! * [`analysis`]: the numbers as tables (efficacy and its tests, efficiency, learning delta
 //!   and morphological intelligence, diversity, compute, settings, PCA, best robots).
 //! * [`figures`]: the figures, SVG and PNG.
+//! * [`fidelity`]: the best robots simulated again under a finer physics setting.
 //! * [`table`]: a table and its CSV, HTML and Markdown forms.
 //! * [`stats`]: the statistics.
 //!
@@ -13,6 +14,7 @@
 //! its report, which says what is missing.
 
 pub mod analysis;
+pub mod fidelity;
 pub mod figures;
 pub mod stats;
 pub mod study;
@@ -35,6 +37,9 @@ pub enum ReportError {
     /// The database has no runs.
     #[error("{0} holds no runs: run `coevo study` (or `coevo run`) first")]
     Empty(PathBuf),
+    /// A robot of the Fidelity section could not be simulated again.
+    #[error("the Fidelity section: {0}")]
+    Fidelity(#[from] crate::fidelity::FidelityError),
     /// A figure failed.
     #[error("figure {name}: {source}")]
     Figure {
@@ -171,7 +176,15 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
         .caption
         .push_str(&format!(" Threshold: {threshold_note}."));
     let pcas = analysis::trait_pcas(&runs);
-    let tables: Vec<Table> = vec![
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let checks = fidelity::checks(
+        store,
+        &runs,
+        options.fidelity_top,
+        options.fidelity,
+        threads,
+    )?;
+    let mut tables: Vec<Table> = vec![
         analysis::efficacy(&runs),
         analysis::comparisons(&runs),
         efficiency,
@@ -185,6 +198,13 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
         analysis::per_generation(&runs),
         analysis::parent_distance_table(&runs),
     ];
+    if options.fidelity_top > 0 {
+        tables.push(fidelity::table(
+            &checks,
+            options.fidelity,
+            options.fidelity_top,
+        ));
+    }
     for t in &tables {
         let path = tables_dir.join(format!("{}.csv", t.name));
         std::fs::write(&path, t.csv()).map_err(io(&path))?;
@@ -265,6 +285,23 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
                  by system); arrows are the trait loadings."
             ),
             &figures::Biplot { query, pca: p },
+        )?;
+    }
+    if options.fidelity_top > 0 {
+        let f = options.fidelity;
+        figure(
+            d,
+            &mut entries,
+            "fidelity",
+            "Fidelity",
+            &format!(
+                "Post-learning fitness of the {} best robots of each condition as stored \
+                 (the run's own physics) against the same robots with the same learned brains \
+                 under a finer setting ({} Hz, {} solver iterations, {} collision shapes); on \
+                 the grey line the finer setting changes nothing.",
+                options.fidelity_top, f.physics_hz, f.solver_iterations, f.collision
+            ),
+            &figures::fidelity(&checks),
         )?;
     }
     for c in Condition::ALL {
@@ -365,6 +402,15 @@ fn sections() -> Vec<(
                 "best_random-darwinian",
             ],
             "The best robots of each condition.",
+        ),
+        (
+            "Fidelity",
+            &["fidelity"],
+            &["fidelity"],
+            "How much the stored fitness owes to the simulation's settings: the best robots \
+             simulated again with their learned brains, under their run's own physics (which \
+             must give the stored fitness bit for bit) and under a finer setting \
+             (docs/science.md section 11). `coevo fidelity` does the same for each run's best.",
         ),
         (
             "Settings and compute",
