@@ -107,6 +107,15 @@ pub struct RunTotals {
 
 /// How long any connection waits for another's lock before failing (a reader's scan must
 /// never stop a running study).
+/// The page size of a new database: 16 KiB, not SQLite's 4 KiB. An individual's row holds its
+/// 49 KB brain, which 4 KiB pages cut into a chain of 13 overflow pages, each written,
+/// checksummed in the WAL and checkpointed on its own. Measured on a 2-core AMD EPYC
+/// (2026-12-16, `bench-dispatch --workers 50 --slots 32 --jobs 4000`, two runs each): 4 KiB
+/// 1,316 and 1,521 jobs/s, 16 KiB 1,741 and 1,888, 64 KiB 1,964 and 2,021; a smoke study's
+/// database is the same size with 4 and 16 KiB pages (10.3 MB) and 28% larger with 64 KiB (a
+/// leaf page then holds one row and the rest of it is empty), so 16 KiB.
+pub const PAGE_SIZE: u32 = 16384;
+
 const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Now, in Unix seconds (bookkeeping of when rows were stored).
@@ -240,6 +249,12 @@ impl Store {
             });
         }
         let mut conn = Store::connect(path, rusqlite::OpenFlags::default())?;
+        // The page size is set before the first write (a database keeps its own).
+        conn.execute_batch(&format!("PRAGMA page_size = {PAGE_SIZE};"))
+            .map_err(|source| StoreError::Sqlite {
+                path: path.to_path_buf(),
+                source,
+            })?;
         conn.query_row(
             &format!("PRAGMA journal_mode = {}", journal.name()),
             [],
@@ -930,6 +945,33 @@ mod erased {
     impl<T: serde::Serialize> Json for T {
         fn to_json(&self) -> String {
             serde_json::to_string(self).unwrap_or_default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_new_database_has_16_kib_pages_in_either_journal_mode() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, mode) in [
+            ("w.sqlite", JournalMode::Wal),
+            ("d.sqlite", JournalMode::Delete),
+        ] {
+            let store = Store::create_with(&dir.path().join(name), mode).unwrap();
+            let page: u32 = store
+                .conn
+                .query_row("PRAGMA page_size", [], |r| r.get(0))
+                .unwrap();
+            assert_eq!(page, PAGE_SIZE, "{name}");
+            assert!(
+                store
+                    .journal_mode()
+                    .unwrap()
+                    .eq_ignore_ascii_case(mode.name())
+            );
         }
     }
 }
