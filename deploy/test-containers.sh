@@ -64,10 +64,10 @@ same_as_local() {
   ok "$1: $(( $(wc -l <"$TMP/$1.csv") - 1 )) individuals, byte-identical to the local run"
 }
 
-# The local reference runs while the image is built (mostly downloads and file copies).
+# The local reference runs while the image is built (mostly downloads and file copies), and
+# is waited for before the containers start, so that they never compete with it for the CPU.
 step "local reference (in the background): coevo study --preset smoke --runs $COEVO_RUNS --seed $COEVO_SEED"
-( RUST_LOG=warn "$BIN/coevo" study --preset smoke --runs "$COEVO_RUNS" --seed "$COEVO_SEED" --db "$TMP/local.sqlite" --quiet \
-    && "$BIN/coevo" export individuals --db "$TMP/local.sqlite" >"$TMP/local.csv" ) >"$TMP/local.log" 2>&1 &
+RUST_LOG=warn "$BIN/coevo" study --preset smoke --runs "$COEVO_RUNS" --seed "$COEVO_SEED" --db "$TMP/local.sqlite" --quiet >"$TMP/local.log" 2>&1 &
 local_pid=$!
 
 step "image"
@@ -77,6 +77,12 @@ chmod 644 "$TMP/token"
 export COEVO_TOKEN_FILE=$TMP/token
 dc config -q || fail "deploy/compose.yaml is not valid"
 ok "deploy/compose.yaml is valid"
+
+step "the local reference"
+wait "$local_pid" || { cat "$TMP/local.log" >&2; fail "the local reference study failed"; }
+local_pid=
+"$BIN/coevo" export individuals --db "$TMP/local.sqlite" >"$TMP/local.csv"
+ok "$(( $(wc -l <"$TMP/local.csv") - 1 )) individuals"
 
 # One study through everything: a health-gated start, a refused worker, a partition, node loss,
 # a drain and a coordinator restart; its results must be byte-identical to the local run's, and
@@ -140,10 +146,6 @@ ok "the coordinator stopped cleanly on SIGTERM (as PID 1) and said how to resume
 wait_for 120 "the new worker to register with the restarted coordinator" sh -c "[ \$(docker logs $w3 2>&1 | grep -c ' registered') -gt $regs ]"
 ok "the workers reconnected"
 wait_for 600 "the study to finish" exited "$(coordinator)"
-step "the local reference"
-wait "$local_pid" || { cat "$TMP/local.log" >&2; fail "the local reference study failed"; }
-local_pid=
-ok "$(( $(wc -l <"$TMP/local.csv") - 1 )) individuals"
 same_as_local study
 wait_for 30 "worker 3 to exit when the study is complete" exited "$w3"
 [ "$(docker inspect -f '{{.State.ExitCode}}' "$w3")" = 0 ] || fail "worker 3 exited $(docker inspect -f '{{.State.ExitCode}}' "$w3") after the study, expected 0"

@@ -107,9 +107,10 @@ pub fn local_export(dir: &Path, name: &str, args: &[&str]) -> String {
 
 /// [`local_export`] of `args`, computed once per build of `coevo`: the export is kept in
 /// `target/<profile>/test-references/` under the binary's size and modification time and the
-/// arguments (a `--config` file by its contents), so the tests (and test binaries) that compare
-/// with the same local run run it once between them. A rebuilt binary has a new key, so a reference never outlives the code that
-/// made it; the comparison itself is as strict as ever.
+/// arguments (a `--config` file by its contents), so the tests (and test binaries) that
+/// compare with the same local run run it once between them. A rebuilt binary has a new key
+/// (and the old keys are removed), so a reference never outlives the code that made it; the
+/// comparison itself is as strict as ever.
 pub fn reference_export(args: &[&str]) -> String {
     use std::hash::{Hash, Hasher};
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -121,23 +122,39 @@ pub fn reference_export(args: &[&str]) -> String {
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map_or(0, |d| d.as_nanos());
+    // The file name: the build's stamp, then the arguments (a configuration file by its
+    // contents too), so that a new build can remove the references of the old ones.
+    let mut stamp = std::collections::hash_map::DefaultHasher::new();
+    (meta.len(), modified).hash(&mut stamp);
+    let stamp = format!("{:016x}", stamp.finish());
     let mut hasher = std::collections::hash_map::DefaultHasher::new();
-    (meta.len(), modified, args).hash(&mut hasher);
-    // A configuration file is part of the key by its contents, not only its path.
+    args.hash(&mut hasher);
     for pair in args.windows(2).filter(|p| p[0] == "--config") {
         std::fs::read(pair[1]).unwrap_or_default().hash(&mut hasher);
     }
     let dir = bin_dir().join("test-references");
-    let path = dir.join(format!("{:016x}.csv", hasher.finish()));
+    let path = dir.join(format!("{stamp}-{:016x}.csv", hasher.finish()));
     if let Ok(text) = std::fs::read_to_string(&path) {
         return text;
     }
     let scratch = tempfile::tempdir().expect("a temporary directory");
     let text = local_export(scratch.path(), "reference", args);
     std::fs::create_dir_all(&dir).expect("the reference cache directory");
-    let part = path.with_extension("part");
+    for old in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+        let name = old.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".csv") && !name.starts_with(&stamp) {
+            let _ = std::fs::remove_file(old.path());
+        }
+    }
+    // Written under a name of this process's own and renamed: another test process that
+    // makes the same reference at the same time (it is the same text) cannot tear it.
+    static PARTS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = PARTS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let part = dir.join(format!("{stamp}.{}.{n}.part", std::process::id()));
     std::fs::write(&part, &text).expect("write the reference");
-    std::fs::rename(&part, &path).expect("keep the reference");
+    if std::fs::rename(&part, &path).is_err() {
+        let _ = std::fs::remove_file(&part);
+    }
     text
 }
 

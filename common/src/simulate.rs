@@ -98,8 +98,9 @@ pub struct Resimulation {
 
 /// Simulates `tree` with `weights` (its brain layout's order) under `config` by the rules the
 /// evaluation applies (a body without hinges has fitness 0 and is not simulated): the one way
-/// `replay`, `fidelity` and the MuJoCo cross-check re-simulate a stored robot, so a stored
-/// fitness is reproduced bit for bit under the run's own configuration.
+/// `eval`, `bench`, `replay`, `fidelity`, the report's Fidelity section and the MuJoCo
+/// cross-check re-simulate a robot, so a stored fitness is reproduced bit for bit under the
+/// run's own configuration.
 pub fn resimulate(
     tree: &BodyTree,
     weights: &[f64],

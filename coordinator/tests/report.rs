@@ -431,6 +431,45 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
             }
         }
     }
+    // The finer setting is applied: the smoke runs' 45 Hz and the fine 240 Hz do not give
+    // the same fitness for every robot; the caption says the setting and the reproduction.
+    assert!(
+        fidelity
+            .iter()
+            .any(|r| r["fine_fitness"] != r["stored_fitness"]),
+        "the finer setting changed no fitness: {fidelity:?}"
+    );
+    assert!(html.contains("fine: 240 Hz, 4 solver iterations, full collision shapes"));
+    assert!(html.contains("Every stored fitness was reproduced bit for bit"));
+
+    // `--fidelity-top 0` leaves the section out; a finer rate the control rate does not
+    // divide is refused, naming it.
+    let bare = dir.path().join("bare");
+    run_ok(&[
+        "report",
+        "--db",
+        d,
+        "--out",
+        bare.to_str().unwrap(),
+        "--fidelity-top",
+        "0",
+    ]);
+    assert!(!bare.join("tables/fidelity.csv").exists());
+    assert!(!bare.join("figures/fidelity.png").exists());
+    assert!(!read(&bare.join("report.html")).contains("<h2>Fidelity</h2>"));
+    assert!(html.contains("<h2>Fidelity</h2>"));
+    let refused = coevo(&[
+        "report",
+        "--db",
+        d,
+        "--out",
+        dir.path().join("refused").to_str().unwrap(),
+        "--fidelity-physics-hz",
+        "241",
+    ]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("control_hz"), "{err}");
 }
 
 #[test]

@@ -315,9 +315,7 @@ impl EightGenerations {
 #[test]
 fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
     let dir = tempfile::tempdir().unwrap();
-    let started = std::time::Instant::now();
     let reference = local_study_reference();
-    let local_seconds = started.elapsed().as_secs_f64();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("faulty.sqlite");
     let port = free_port();
@@ -371,9 +369,7 @@ fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
             );
         }
     }
-    eprintln!(
-        "fault-proxy study: {faulty_seconds:.1} s (local {local_seconds:.1} s); proxy {stats:?}"
-    );
+    eprintln!("fault-proxy study: {faulty_seconds:.1} s; proxy {stats:?}");
 }
 
 #[test]

@@ -113,7 +113,7 @@ pub fn table(checks: &[ConditionCheck], setting: FineSetting, n: usize) -> Table
         "fidelity",
         "Fidelity",
         &format!(
-            "The {n} best robots (valid, with hinges) of each condition simulated again with \
+            "The best robots (up to {n}; valid, with hinges) of each condition simulated again with \
              their learned brains under their run's own physics (replayed) and under a finer \
              setting (fine: {} Hz, {} solver iterations, {} collision shapes); fitness and \
              displacement in m.{reproduction}{median_note}",

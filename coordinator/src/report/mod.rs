@@ -295,7 +295,7 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
             "fidelity",
             "Fidelity",
             &format!(
-                "Post-learning fitness of the {} best robots of each condition as stored \
+                "Post-learning fitness of the best robots (up to {}) of each condition as stored \
                  (the run's own physics) against the same robots with the same learned brains \
                  under a finer setting ({} Hz, {} solver iterations, {} collision shapes); on \
                  the grey line the finer setting changes nothing.",
@@ -421,6 +421,26 @@ fn sections() -> Vec<(
     ]
 }
 
+/// The sections of which at least one table or figure was made (the Fidelity section is left
+/// out with `--fidelity-top 0`).
+fn made_sections(
+    tables: &[Table],
+    figures: &[FigureEntry],
+) -> Vec<(
+    &'static str,
+    &'static [&'static str],
+    &'static [&'static str],
+    &'static str,
+)> {
+    sections()
+        .into_iter()
+        .filter(|(_, ts, fs, _)| {
+            ts.iter().any(|n| tables.iter().any(|t| t.name == *n))
+                || fs.iter().any(|n| figures.iter().any(|f| f.name == *n))
+        })
+        .collect()
+}
+
 fn page_html(
     title: &str,
     runs: &[RunSeries],
@@ -465,7 +485,7 @@ fn page_html(
         }
         h.push_str("</ul></div>\n");
     }
-    for (heading, ts, fs, text) in sections() {
+    for (heading, ts, fs, text) in made_sections(tables, figures) {
         let _ = writeln!(h, "<h2>{}</h2>\n<p>{}</p>", escape(heading), escape(text));
         for name in fs {
             if let Some(f) = figures.iter().find(|f| f.name == *name) {
@@ -523,7 +543,7 @@ fn page_markdown(
         }
         m.push('\n');
     }
-    for (heading, ts, fs, text) in sections() {
+    for (heading, ts, fs, text) in made_sections(tables, figures) {
         let _ = writeln!(m, "## {heading}\n\n{text}\n");
         for name in fs {
             if let Some(f) = figures.iter().find(|f| f.name == *name) {

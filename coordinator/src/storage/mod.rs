@@ -105,17 +105,18 @@ pub struct RunTotals {
     pub cpu_seconds: f64,
 }
 
-/// How long any connection waits for another's lock before failing (a reader's scan must
-/// never stop a running study).
 /// The page size of a new database: 16 KiB, not SQLite's 4 KiB. An individual's row holds its
 /// 49 KB brain, which 4 KiB pages cut into a chain of 13 overflow pages, each written,
 /// checksummed in the WAL and checkpointed on its own. Measured on a 2-core AMD EPYC
-/// (2026-12-16, `bench-dispatch --workers 50 --slots 32 --jobs 4000`, two runs each): 4 KiB
-/// 1,316 and 1,521 jobs/s, 16 KiB 1,741 and 1,888, 64 KiB 1,964 and 2,021; a smoke study's
+/// (2026-12-16, `bench-dispatch --workers 50 --slots 32 --jobs 4000`, alternating runs): 4 KiB
+/// 1,286-1,699 jobs/s (mean of 4: 1,530), 16 KiB 1,487-1,859 (1,749), 64 KiB 1,964 and 2,021
+/// (2 runs); a smoke study's
 /// database is the same size with 4 and 16 KiB pages (10.3 MB) and 28% larger with 64 KiB (a
 /// leaf page then holds one row and the rest of it is empty), so 16 KiB.
 pub const PAGE_SIZE: u32 = 16384;
 
+/// How long any connection waits for another's lock before failing (a reader's scan must
+/// never stop a running study).
 const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Now, in Unix seconds (bookkeeping of when rows were stored).
