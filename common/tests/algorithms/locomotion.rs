@@ -1,5 +1,5 @@
 //! A good gait moves the robot, and the closed-loop steering turns it towards a target on its
-//! side (fixtures found once by `examples/find_gait.rs`, see `data/README.md`).
+//! side (fixtures found once by `examples/find_gait.rs`, see `common/tests/data/README.md`).
 
 use coevo_common::body::BodyTree;
 use coevo_common::config::EvalConfig;

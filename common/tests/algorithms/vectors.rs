@@ -1,4 +1,4 @@
-//! The science against reference data computed by other tools (see `data/README.md`):
+//! The science against reference data computed by other tools (see `common/tests/data/README.md`):
 //! Revolve2's grid cells and morphological measures, and APTED's tree-edit distances.
 
 use coevo_common::body::{BodyTree, place};

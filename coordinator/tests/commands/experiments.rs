@@ -46,6 +46,33 @@ fn smoke(db: &Path, threads: &str) {
     ]);
 }
 
+/// A copy at `db` of the smoke run with seed 7 on 2 threads, which is made once per test
+/// binary (in cargo's temporary directory for tests) for the tests that read it or alter a copy
+/// of it: it is the same run each time, and 6 of them were most of this binary's time.
+fn smoke_copy(db: &Path) {
+    static TEMPLATE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let template = TEMPLATE.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        let path = dir.join(format!("experiments-smoke-{}.sqlite", std::process::id()));
+        // Templates of earlier test processes.
+        for old in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let name = old.file_name().to_string_lossy().into_owned();
+            if name.starts_with("experiments-smoke-") {
+                let _ = std::fs::remove_file(old.path());
+            }
+        }
+        smoke(&path, "2");
+        path
+    });
+    // The run has exited, so its write-ahead log is normally checkpointed into the file; a
+    // log left behind is copied with it.
+    std::fs::copy(template, db).expect("copy the smoke run");
+    let wal = |p: &Path| PathBuf::from(format!("{}-wal", p.display()));
+    if wal(template).exists() {
+        std::fs::copy(wal(template), wal(db)).expect("copy the smoke run's log");
+    }
+}
+
 fn db(dir: &tempfile::TempDir, name: &str) -> PathBuf {
     dir.path().join(name)
 }
@@ -55,7 +82,7 @@ fn thread_count_does_not_change_the_results() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (db(&dir, "a.sqlite"), db(&dir, "b.sqlite"));
     smoke(&a, "1");
-    smoke(&b, "2");
+    smoke_copy(&b);
     let (ea, eb) = (export(&a), export(&b));
     assert_eq!(ea, eb);
     // 6 + 3 + 3 individuals and a header.
@@ -107,7 +134,7 @@ fn stored(db: &Path) -> usize {
 fn a_run_killed_with_sigkill_resumes_to_the_same_results() {
     let dir = tempfile::tempdir().unwrap();
     let reference = db(&dir, "ref.sqlite");
-    smoke(&reference, "2");
+    smoke_copy(&reference);
     let c = db(&dir, "c.sqlite");
     let mut child = coevo()
         .args([
@@ -225,7 +252,7 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
 
     // A real coevo database whose science version is another: refused, untouched.
     let a = db(&dir, "a.sqlite");
-    smoke(&a, "2");
+    smoke_copy(&a);
     let conn_path = a.to_str().unwrap().to_string();
     let status = Command::new("python3")
         .args([
@@ -286,7 +313,7 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
 fn replay_reproduces_every_stored_fitness_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
     let a = db(&dir, "a.sqlite");
-    smoke(&a, "2");
+    smoke_copy(&a);
     let csv = dir.path().join("r.csv");
     let xml = dir.path().join("r.xml");
     for id in 0..12 {
@@ -326,7 +353,7 @@ fn replay_reproduces_every_stored_fitness_bit_for_bit() {
 fn fidelity_reproduces_the_best_and_compares_a_finer_setting() {
     let dir = tempfile::tempdir().unwrap();
     let a = db(&dir, "a.sqlite");
-    smoke(&a, "2");
+    smoke_copy(&a);
     let out = run_ok(&[
         "fidelity",
         "--db",
@@ -393,7 +420,7 @@ fn sql(db: &std::path::Path, statement: &str) {
 fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_never_continued() {
     let dir = tempfile::tempdir().unwrap();
     let a = db(&dir, "a.sqlite");
-    smoke(&a, "2");
+    smoke_copy(&a);
     let best: serde_json::Value = serde_json::from_str(&run_ok(&[
         "fidelity",
         "--db",

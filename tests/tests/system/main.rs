@@ -1,0 +1,10 @@
+//! The whole system as real processes: coordinators and workers on loopback, the protocol
+//! spoken by a raw client, the SLURM scripts, MuJoCo loading the exported models, and the
+//! deployment files against the binaries. One test binary, so that libtest runs all of them on
+//! every core at once instead of one binary after another: each module is one part.
+
+mod deploy;
+mod distributed;
+mod mujoco;
+mod protocol;
+mod slurm;
