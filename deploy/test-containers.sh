@@ -19,7 +19,7 @@ dc() { "${COMPOSE[@]}" -p "$P" -f "$ROOT/deploy/compose.yaml" "$@"; }
 ours() { docker ps -aq --filter "label=com.docker.compose.project=$P"; }
 local_pid=
 cleanup() {
-  [ -z "$local_pid" ] || kill "$local_pid" 2>/dev/null || true
+  if [ -n "$local_pid" ]; then kill -KILL "$local_pid" 2>/dev/null || true; wait "$local_pid" 2>/dev/null || true; fi
   dc down -v --remove-orphans -t 3 >/dev/null 2>&1 || true
   ours | xargs -r docker rm -f >/dev/null 2>&1 || true
   docker network rm "${P}_coevo" >/dev/null 2>&1 || true
@@ -81,7 +81,7 @@ ok "deploy/compose.yaml is valid"
 step "the local reference"
 wait "$local_pid" || { cat "$TMP/local.log" >&2; fail "the local reference study failed"; }
 local_pid=
-"$BIN/coevo" export individuals --db "$TMP/local.sqlite" >"$TMP/local.csv"
+"$BIN/coevo" export individuals --db "$TMP/local.sqlite" >"$TMP/local.csv" || fail "exporting the local reference failed"
 ok "$(( $(wc -l <"$TMP/local.csv") - 1 )) individuals"
 
 # One study through everything: a health-gated start, a refused worker, a partition, node loss,

@@ -142,7 +142,7 @@ pub fn reference_export(args: &[&str]) -> String {
     std::fs::create_dir_all(&dir).expect("the reference cache directory");
     for old in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
         let name = old.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".csv") && !name.starts_with(&stamp) {
+        if (name.ends_with(".csv") || name.ends_with(".part")) && !name.starts_with(&stamp) {
             let _ = std::fs::remove_file(old.path());
         }
     }

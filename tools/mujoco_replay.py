@@ -2,7 +2,7 @@
 """Check coevo's MJCF export in a real MuJoCo, and drive it with coevo's servo targets.
 
 Needs only the `mujoco` package from PyPI (MuJoCo 2.3.7, the version Revolve2 1.2.4 pins, and
-current MuJoCo are both tested by `cargo test --workspace`, see tests/tests/mujoco.rs):
+current MuJoCo are both tested by `cargo test --workspace`, see tests/tests/system/mujoco.rs):
 
     python3 -m venv venv && venv/bin/pip install mujoco==2.3.7
 

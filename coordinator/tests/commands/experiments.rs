@@ -54,23 +54,29 @@ fn smoke_copy(db: &Path) {
     let template = TEMPLATE.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
         let path = dir.join(format!("experiments-smoke-{}.sqlite", std::process::id()));
-        // Templates of earlier test processes.
+        // Templates of earlier test processes that have ended (a live one keeps its own).
         for old in std::fs::read_dir(dir).into_iter().flatten().flatten() {
             let name = old.file_name().to_string_lossy().into_owned();
-            if name.starts_with("experiments-smoke-") {
+            let pid = name
+                .strip_prefix("experiments-smoke-")
+                .and_then(|rest| rest.split('.').next());
+            if let Some(pid) = pid
+                && !Path::new("/proc").join(pid).exists()
+            {
                 let _ = std::fs::remove_file(old.path());
             }
         }
         smoke(&path, "2");
         path
     });
-    // The run has exited, so its write-ahead log is normally checkpointed into the file; a
-    // log left behind is copied with it.
+    // The run has exited: SQLite checkpointed its write-ahead log into the file and removed it.
+    let wal = PathBuf::from(format!("{}-wal", template.display()));
+    assert!(
+        !wal.exists(),
+        "the smoke run left its log behind: {}",
+        wal.display()
+    );
     std::fs::copy(template, db).expect("copy the smoke run");
-    let wal = |p: &Path| PathBuf::from(format!("{}-wal", p.display()));
-    if wal(template).exists() {
-        std::fs::copy(wal(template), wal(db)).expect("copy the smoke run's log");
-    }
 }
 
 fn db(dir: &tempfile::TempDir, name: &str) -> PathBuf {

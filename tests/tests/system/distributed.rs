@@ -543,7 +543,17 @@ fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
     // once.
     signal(&a, "-STOP");
     terminate(&run.coordinator);
-    std::thread::sleep(Duration::from_millis(300));
+    // The second signal once the first one has been taken (the drain has begun), so that a
+    // busy machine cannot merge the two into one.
+    assert!(
+        wait_until(Duration::from_secs(20), || log_of(
+            run.dir.path(),
+            "coordinator"
+        )
+        .contains("stopping: no new jobs")),
+        "the first signal started no drain"
+    );
+    std::thread::sleep(Duration::from_millis(100));
     terminate(&run.coordinator);
     let status = wait_exit(&mut run.coordinator, Duration::from_secs(10))
         .expect("the second signal exits at once");
