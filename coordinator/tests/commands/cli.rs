@@ -1,24 +1,11 @@
 //! The `coevo body` command-line contract: names, output keys, errors.
 
+use super::binary::{coevo, run_ok};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn coevo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coevo"))
-        .args(args)
-        .output()
-        .expect("run coevo")
-}
 
 fn ok_json(args: &[&str]) -> Value {
-    let out = coevo(args);
-    assert!(
-        out.status.success(),
-        "coevo {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+    serde_json::from_str(&run_ok(args)).expect("JSON on stdout")
 }
 
 fn fails_with(args: &[&str], needle: &str) {

@@ -2,23 +2,10 @@
 //! a run killed with `kill -9` resumes to the same results, a study completes, and a corrupt
 //! or foreign database is refused without being modified.
 
+use super::binary::{command, run_ok};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn coevo() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coevo"))
-}
-
-fn run_ok(args: &[&str]) -> String {
-    let out = coevo().args(args).output().expect("run coevo");
-    assert!(
-        out.status.success(),
-        "coevo {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 fn export(db: &Path) -> String {
     run_ok(&[
@@ -107,7 +94,7 @@ fn thread_count_does_not_change_the_results() {
     let first: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     assert_eq!(first["generation"], 0);
     // A database that holds a run is not overwritten.
-    let out = coevo()
+    let out = command()
         .args([
             "run",
             "--preset",
@@ -124,7 +111,7 @@ fn thread_count_does_not_change_the_results() {
 
 /// Individuals stored so far, read through the export (0 while the database is not there).
 fn stored(db: &Path) -> usize {
-    match coevo()
+    match command()
         .args(["export", "individuals", "--db", db.to_str().unwrap()])
         .output()
     {
@@ -142,7 +129,7 @@ fn a_run_killed_with_sigkill_resumes_to_the_same_results() {
     let reference = db(&dir, "ref.sqlite");
     smoke_copy(&reference);
     let c = db(&dir, "c.sqlite");
-    let mut child = coevo()
+    let mut child = command()
         .args([
             "run",
             "--preset",
@@ -249,7 +236,7 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
         ],
         vec!["export", "individuals", "--db", garbage.to_str().unwrap()],
     ] {
-        let out = coevo().args(&args).output().unwrap();
+        let out = command().args(&args).output().unwrap();
         assert!(!out.status.success());
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("not a coevo database"), "{err}");
@@ -269,7 +256,7 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
         .status();
     if status.map(|s| s.success()).unwrap_or(false) {
         let before = std::fs::read(&a).unwrap();
-        let out = coevo()
+        let out = command()
             .args(["run", "--resume", "--db", &conn_path, "--quiet"])
             .output()
             .unwrap();
@@ -287,14 +274,14 @@ fn corrupt_and_foreign_databases_are_refused_untouched() {
     }
 
     // A missing database, and a bad configuration that names its key.
-    let out = coevo()
+    let out = command()
         .args(["run", "--resume", "--db", "/no/such.sqlite"])
         .output()
         .unwrap();
     assert!(!out.status.success());
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[physics]\nphysics_hz = 44\n").unwrap();
-    let out = coevo()
+    let out = command()
         .args([
             "run",
             "--preset",
@@ -347,7 +334,7 @@ fn replay_reproduces_every_stored_fitness_bit_for_bit() {
                 .starts_with("t,x,y,z,yaw")
         );
     }
-    let out = coevo()
+    let out = command()
         .args(["replay", "--db", a.to_str().unwrap(), "--individual", "99"])
         .output()
         .unwrap();
@@ -390,7 +377,7 @@ fn fidelity_reproduces_the_best_and_compares_a_finer_setting() {
     // The table form, and a finer setting the control rate does not divide.
     let table = run_ok(&["fidelity", "--db", a.to_str().unwrap(), "--top", "1"]);
     assert!(table.contains("median fine / stored fitness"), "{table}");
-    let bad = coevo()
+    let bad = command()
         .args([
             "fidelity",
             "--db",
@@ -444,7 +431,7 @@ fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_neve
         &a,
         &format!("UPDATE individuals SET post_fitness = post_fitness + 1e-9 WHERE id = {id}"),
     );
-    let out = coevo()
+    let out = command()
         .args(["fidelity", "--db", a.to_str().unwrap(), "--top", "1"])
         .output()
         .unwrap();
@@ -459,7 +446,7 @@ fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_neve
     );
     let export = run_ok(&["export", "individuals", "--db", a.to_str().unwrap()]);
     assert!(export.lines().count() > 1);
-    let out = coevo()
+    let out = command()
         .args(["run", "--resume", "--db", a.to_str().unwrap(), "--quiet"])
         .output()
         .unwrap();

@@ -3,26 +3,9 @@
 //! populations`; a study with conditions missing gets a report that says so; `coevo body
 //! draw` writes SVG and PNG and refuses other formats.
 
+use super::binary::{coevo, run_ok};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
-use std::process::Command;
-
-fn coevo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_coevo"))
-        .args(args)
-        .output()
-        .expect("run coevo")
-}
-
-fn run_ok(args: &[&str]) -> String {
-    let out = coevo(args);
-    assert!(
-        out.status.success(),
-        "coevo {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 /// A CSV without quoted fields as rows of column -> value.
 fn csv(text: &str) -> Vec<HashMap<String, String>> {
