@@ -98,6 +98,19 @@ pub enum EvalError {
     Layout(#[from] LayoutError),
 }
 
+impl Job {
+    /// The brain rows this job's evaluation reads: those of its body's brain layout
+    /// ([`crate::genotype::brain::BrainLayout::rows`]), increasing. None when the body cannot be
+    /// laid out: its evaluation then fails before it reads the brain. Every other row may be
+    /// anything (the coordinator sends workers only these rows; the result is the same bits).
+    pub fn brain_rows(&self) -> Option<Vec<usize>> {
+        let tree = develop(&self.body, self.query, &self.config.develop);
+        crate::genotype::brain::BrainLayout::of(&tree)
+            .ok()
+            .map(|layout| layout.rows())
+    }
+}
+
 /// Evaluates a job: develops the body, then [`evaluate_tree`].
 pub fn evaluate(job: &Job) -> Result<JobResult, EvalError> {
     job.config.validate().map_err(EvalError::Config)?;

@@ -67,6 +67,17 @@ pub fn run(
             job: &c.job,
         })
         .collect();
+    // What a fetch answer carries per job (JSON and the brain rows its body reads), over the
+    // first 200 jobs.
+    let sample: Vec<usize> = batch
+        .iter()
+        .take(200)
+        .map(|b| {
+            let sent = coevo_proto::convert::encode_job(b.job);
+            sent.json.len() + sent.brain.len() + 4 * sent.brain_rows.len()
+        })
+        .collect();
+    let wire_bytes_mean = sample.iter().sum::<usize>() as f64 / sample.len().max(1) as f64;
     let (_, before_mb) = resident_mb();
 
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -195,6 +206,7 @@ pub fn run(
         "slots_per_worker": options.slots,
         "jobs": stored,
         "job_brain_bytes": batch.first().map_or(0, |b| b.job.brain.weights().len() * 8),
+        "job_wire_bytes_mean": wire_bytes_mean,
         "seconds": seconds,
         "jobs_per_second": stored as f64 / seconds,
         "lease_latency_p50_ms": clients["lease_latency_p50_ms"],
@@ -420,7 +432,12 @@ pub mod fake_workers {
                 let result = match CANNED.get() {
                     Some(r) => r.clone(),
                     None => {
-                        let job = coevo_proto::convert::decode_job(j.job_format, &j.job, &j.brain)?;
+                        let job = coevo_proto::convert::decode_job(
+                            j.job_format,
+                            &j.job,
+                            &j.brain_rows,
+                            &j.brain,
+                        )?;
                         CANNED.get_or_init(|| super::canned_result(&job)).clone()
                     }
                 };

@@ -63,8 +63,14 @@ pub fn synthetic(fail_every: u64) -> EvalFn {
                 format!("synthetic failure (seed {})", job.seed),
             ));
         }
+        // Of what a worker is sent, so a job decoded from it gives the same digest.
         let wire = coevo_proto::convert::encode_job(job);
-        let d = coevo_proto::convert::digest(&[&wire.0, &wire.1]);
+        let rows: Vec<u8> = wire
+            .brain_rows
+            .iter()
+            .flat_map(|r| r.to_le_bytes())
+            .collect();
+        let d = coevo_proto::convert::digest(&[&wire.json, &rows, &wire.brain]);
         let mut result = placeholder(job);
         result.pre_fitness = (d % 1000) as f64 / 1000.0;
         result.post_fitness = result.pre_fitness + ((d >> 10) % 1000) as f64 / 1000.0;

@@ -42,8 +42,22 @@ struct WireJob {
     learn: bool,
 }
 
-/// Encodes a job: its JSON without the brain, and the brain as little-endian f64 bytes.
-pub fn encode_job(job: &Job) -> (Vec<u8>, Vec<u8>) {
+/// A job as it travels to a worker: its JSON without the brain, and the brain rows its body
+/// reads (see `LeasedJob` in the `.proto`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EncodedJob {
+    /// The JSON without the brain (job format 1).
+    pub json: crate::Bytes,
+    /// The brain rows sent, strictly increasing.
+    pub brain_rows: Vec<u32>,
+    /// Those rows of the brain, SLOTS little-endian f64 each.
+    pub brain: crate::Bytes,
+}
+
+/// Encodes a job for a worker: its JSON without the brain, and only the brain rows its body
+/// reads ([`Job::brain_rows`]; none when the body cannot be laid out). The job a worker
+/// decodes from it has zeros in every other row and evaluates to the same bits.
+pub fn encode_job(job: &Job) -> EncodedJob {
     let wire = WireJob {
         body: job.body.clone(),
         query: job.query,
@@ -51,14 +65,22 @@ pub fn encode_job(job: &Job) -> (Vec<u8>, Vec<u8>) {
         seed: job.seed,
         learn: job.learn,
     };
-    (
-        serde_json::to_vec(&wire).unwrap_or_default(),
-        job.brain.to_le_bytes(),
-    )
+    let rows = job.brain_rows().unwrap_or_default();
+    EncodedJob {
+        json: serde_json::to_vec(&wire).unwrap_or_default().into(),
+        brain_rows: rows.iter().map(|&r| r as u32).collect(),
+        brain: job.brain.rows_to_le_bytes(&rows).into(),
+    }
 }
 
-/// Decodes and validates a job.
-pub fn decode_job(format: u32, bytes: &[u8], brain: &[u8]) -> Result<Job, WireError> {
+/// Decodes and validates a job: `brain` holds the rows `brain_rows` of its brain (every other
+/// row is zero).
+pub fn decode_job(
+    format: u32,
+    bytes: &[u8],
+    brain_rows: &[u32],
+    brain: &[u8],
+) -> Result<Job, WireError> {
     if format != JOB_FORMAT {
         return Err(WireError::Format {
             what: "job",
@@ -68,7 +90,8 @@ pub fn decode_job(format: u32, bytes: &[u8], brain: &[u8]) -> Result<Job, WireEr
     }
     let invalid = |what, message: String| WireError::Invalid { what, message };
     let wire: WireJob = serde_json::from_slice(bytes).map_err(|e| invalid("job", e.to_string()))?;
-    let brain = BrainGenotype::from_le_bytes(brain).map_err(|m| invalid("brain", m))?;
+    let rows: Vec<usize> = brain_rows.iter().map(|&r| r as usize).collect();
+    let brain = BrainGenotype::from_rows_le_bytes(&rows, brain).map_err(|m| invalid("brain", m))?;
     let job = Job {
         body: wire.body,
         brain,

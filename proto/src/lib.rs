@@ -24,8 +24,10 @@ pub mod outcome;
 
 /// The protocol version this build speaks (0 means unset on the wire). Version 2: heartbeats
 /// list the jobs they renew (`running_jobs`), failures are typed, results are accepted from
-/// any worker. A version-1 worker is refused at registration with both versions named.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// any worker. Version 3: a leased job carries only the brain rows its body reads
+/// (`LeasedJob.brain_rows`). A worker of another version is refused at registration with
+/// both versions named.
+pub const PROTOCOL_VERSION: u32 = 3;
 /// The job encoding version.
 pub const JOB_FORMAT: u32 = 1;
 /// The result encoding version.

@@ -193,7 +193,12 @@ async fn run_job(session: &Session, leased: LeasedJob, slot: usize) -> Delivery 
 
 /// The job's result bytes or its failure, and the CPU seconds it took.
 async fn evaluate_leased(leased: &LeasedJob) -> (Result<Vec<u8>, JobFailure>, f64) {
-    let job = match convert::decode_job(leased.job_format, &leased.job, &leased.brain) {
+    let job = match convert::decode_job(
+        leased.job_format,
+        &leased.job,
+        &leased.brain_rows,
+        &leased.brain,
+    ) {
         Ok(job) => job,
         Err(e) => {
             return (

@@ -190,14 +190,7 @@ impl BrainGenotype {
                 bytes.len()
             ));
         }
-        let weights: Vec<f64> = bytes
-            .chunks_exact(8)
-            .map(|c| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(c);
-                f64::from_le_bytes(b)
-            })
-            .collect();
+        let weights: Vec<f64> = bytes.chunks_exact(8).map(le_f64).collect();
         if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
             return Err(format!(
                 "brain weight at row {}, slot {} is not finite",
@@ -207,6 +200,57 @@ impl BrainGenotype {
         }
         Ok(BrainGenotype { weights })
     }
+
+    /// The weights of `rows` (in that order) as little-endian f64 bytes, SLOTS per row: the
+    /// part of the brain that one body's evaluation reads (see [`BrainLayout::rows`]).
+    pub fn rows_to_le_bytes(&self, rows: &[usize]) -> Vec<u8> {
+        rows.iter()
+            .flat_map(|&r| &self.weights[r * SLOTS..(r + 1) * SLOTS])
+            .flat_map(|w| w.to_le_bytes())
+            .collect()
+    }
+
+    /// The brain whose `rows` hold `bytes` (as [`BrainGenotype::rows_to_le_bytes`] wrote
+    /// them) and whose every other weight is zero. Refuses rows out of range or not strictly
+    /// increasing, a length that is not SLOTS weights per row, and a non-finite weight.
+    pub fn from_rows_le_bytes(rows: &[usize], bytes: &[u8]) -> Result<BrainGenotype, String> {
+        if let Some(&r) = rows.iter().find(|&&r| r >= ROWS) {
+            return Err(format!("brain row {r} is out of range (0..{ROWS})"));
+        }
+        if let Some(w) = rows.windows(2).find(|w| w[0] >= w[1]) {
+            return Err(format!(
+                "brain rows must be strictly increasing, found {} before {}",
+                w[0], w[1]
+            ));
+        }
+        let expected = rows.len() * SLOTS * 8;
+        if bytes.len() != expected {
+            return Err(format!(
+                "{} brain rows are {expected} bytes, found {}",
+                rows.len(),
+                bytes.len()
+            ));
+        }
+        let mut brain = BrainGenotype::zeros();
+        for (&row, chunk) in rows.iter().zip(bytes.chunks_exact(SLOTS * 8)) {
+            for (slot, w) in chunk.chunks_exact(8).map(le_f64).enumerate() {
+                if !w.is_finite() {
+                    return Err(format!(
+                        "brain weight at row {row}, slot {slot} is not finite"
+                    ));
+                }
+                brain.set(row, slot, w);
+            }
+        }
+        Ok(brain)
+    }
+}
+
+/// One little-endian f64 from 8 bytes.
+fn le_f64(c: &[u8]) -> f64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(c);
+    f64::from_le_bytes(b)
 }
 
 /// Why a body's brain layout cannot be built.
@@ -352,6 +396,14 @@ impl BrainLayout {
     /// The (row, slot) of each element of the weight vector.
     pub fn entries(&self) -> &[(usize, usize)] {
         &self.entries
+    }
+
+    /// The distinct rows the weight vector reads, increasing: the only part of a brain
+    /// genotype this body's evaluation depends on.
+    pub fn rows(&self) -> Vec<usize> {
+        let rows: std::collections::BTreeSet<usize> =
+            self.entries.iter().map(|&(r, _)| r).collect();
+        rows.into_iter().collect()
     }
 
     /// The length of the weight vector.

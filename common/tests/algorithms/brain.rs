@@ -306,3 +306,48 @@ fn the_binary_form_round_trips_and_refuses_corruption() {
             .contains("row 0, slot 1")
     );
 }
+
+#[test]
+fn some_rows_round_trip_with_zeros_elsewhere_and_refuse_corruption() {
+    let brain = BrainGenotype::random(&mut from_u64(9));
+    let rows = [3, 220, 439];
+    let bytes = brain.rows_to_le_bytes(&rows);
+    assert_eq!(bytes.len(), rows.len() * SLOTS * 8);
+    let back = BrainGenotype::from_rows_le_bytes(&rows, &bytes).unwrap();
+    for r in 0..ROWS {
+        for s in 0..SLOTS {
+            let expected = if rows.contains(&r) {
+                brain.get(r, s)
+            } else {
+                0.0
+            };
+            assert_eq!(back.get(r, s).to_bits(), expected.to_bits(), "({r}, {s})");
+        }
+    }
+    assert_eq!(
+        BrainGenotype::from_rows_le_bytes(&[], &[]).unwrap(),
+        BrainGenotype::zeros()
+    );
+    let refused =
+        |rows: &[usize], bytes: &[u8]| BrainGenotype::from_rows_le_bytes(rows, bytes).unwrap_err();
+    assert!(refused(&[3, 220, 440], &bytes).contains("row 440 is out of range"));
+    assert!(refused(&[220, 3, 439], &bytes).contains("strictly increasing"));
+    assert!(refused(&[3, 3, 439], &bytes).contains("strictly increasing"));
+    assert!(refused(&rows, &bytes[8..]).contains("3 brain rows are 336 bytes"));
+    let mut bad = bytes.clone();
+    bad[SLOTS * 8 + 16..SLOTS * 8 + 24].copy_from_slice(&f64::INFINITY.to_le_bytes());
+    assert!(refused(&rows, &bad).contains("row 220, slot 2 is not finite"));
+}
+
+#[test]
+fn a_layouts_rows_are_the_distinct_rows_of_its_entries() {
+    let layout = BrainLayout::of(&plus_with_arms()).unwrap();
+    let rows = layout.rows();
+    let expected: BTreeSet<usize> = layout.entries().iter().map(|&(r, _)| r).collect();
+    assert_eq!(rows, expected.into_iter().collect::<Vec<_>>());
+    assert!(rows.len() >= 2 && rows.len() <= layout.len());
+    // Extraction reads nothing outside them.
+    let brain = BrainGenotype::random(&mut from_u64(10));
+    let only = BrainGenotype::from_rows_le_bytes(&rows, &brain.rows_to_le_bytes(&rows)).unwrap();
+    assert_eq!(layout.extract(&only), layout.extract(&brain));
+}

@@ -82,6 +82,30 @@ fn the_job_round_trips_through_json() {
     assert_eq!(back, job);
 }
 
+/// What the coordinator relies on when it sends a worker only the brain rows a body uses: the
+/// job with every other row zeroed gives the same result, bit for bit, learning included.
+#[test]
+fn only_the_brain_rows_of_the_body_matter() {
+    let job = small_job();
+    let rows = job.brain_rows().unwrap();
+    assert!(!rows.is_empty() && rows.len() < 20, "rows {rows:?}");
+    let mut sparse = job.clone();
+    sparse.brain =
+        BrainGenotype::from_rows_le_bytes(&rows, &job.brain.rows_to_le_bytes(&rows)).unwrap();
+    assert_ne!(sparse.brain, job.brain);
+    let (full, only) = (evaluate(&job).unwrap(), evaluate(&sparse).unwrap());
+    assert_eq!(bits(&only), bits(&full));
+    assert_eq!(only.learning_curve, full.learning_curve);
+    // The Lamarckian write-back from the whole inherited brain gives the same learned brain.
+    let mut restored = only.clone();
+    restored.restore_learned_brain(&job.brain);
+    assert_eq!(restored.learned_brain, full.learned_brain);
+    // A body without hinges reads no row.
+    let mut bare = job.clone();
+    bare.config.develop.max_modules = 1;
+    assert_eq!(bare.brain_rows(), Some(vec![]));
+}
+
 /// Pins the exact result of one job. If this fails after a change that was meant to alter the
 /// science, bump SCIENCE_VERSION and update the numbers; otherwise the change is a bug.
 #[test]

@@ -190,8 +190,8 @@ pub fn job_id(run: i64, individual: u64, wire: &WireJob) -> JobId {
     convert::digest(&[
         &run.to_le_bytes(),
         &individual.to_le_bytes(),
-        &wire.0,
-        &wire.1,
+        &wire.sent.json,
+        &wire.brain,
     ])
 }
 
@@ -264,8 +264,7 @@ impl Dispatch {
             .iter()
             .enumerate()
             .map(|(index, b)| {
-                let (json, brain) = convert::encode_job(b.job);
-                let wire: WireJob = (json.into(), brain.into());
+                let wire = WireJob::of(b.job);
                 QueuedJob::new(job_id(b.run, b.individual, &wire), index, wire)
             })
             .collect();

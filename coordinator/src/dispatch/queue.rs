@@ -28,9 +28,26 @@ pub type JobId = u64;
 /// A registered worker's id.
 pub type WorkerId = String;
 
-/// The wire form of a job: its JSON without the brain, and the brain's bytes; shared (a
-/// lease, and the answer that carries it, hold the same bytes: one copy per job).
-pub type WireJob = (coevo_proto::Bytes, coevo_proto::Bytes);
+/// The wire form of a job: what a worker is sent (its JSON and the brain rows its body reads;
+/// shared: a lease, and the answer that carries it, hold the same bytes), and the whole
+/// inherited brain, which the job's id and the Lamarckian write-back need.
+#[derive(Debug, Clone)]
+pub struct WireJob {
+    /// What a worker gets.
+    pub sent: coevo_proto::convert::EncodedJob,
+    /// The job's whole brain genotype, 440 x 14 little-endian f64.
+    pub brain: coevo_proto::Bytes,
+}
+
+impl WireJob {
+    /// The wire form of `job`.
+    pub fn of(job: &Job) -> WireJob {
+        WireJob {
+            sent: coevo_proto::convert::encode_job(job),
+            brain: job.brain.to_le_bytes().into(),
+        }
+    }
+}
 
 /// One job to queue: its id, its index in the batch and its wire form (the only copy the
 /// queue keeps: the job is decoded from it where needed).
@@ -58,7 +75,13 @@ impl QueuedJob {
 
 /// A job from its wire form.
 pub fn decode_wire(wire: &WireJob) -> Result<Job, coevo_proto::convert::WireError> {
-    coevo_proto::convert::decode_job(coevo_proto::JOB_FORMAT, &wire.0, &wire.1)
+    let sent = &wire.sent;
+    coevo_proto::convert::decode_job(
+        coevo_proto::JOB_FORMAT,
+        &sent.json,
+        &sent.brain_rows,
+        &sent.brain,
+    )
 }
 
 /// When a job is given up as poison.
@@ -464,8 +487,9 @@ impl JobQueue {
             }),
             JobState::Queued | JobState::Running { .. } => {
                 // The Lamarckian write-back needs the inherited brain: from the wire bytes.
-                match coevo_common::genotype::brain::BrainGenotype::from_le_bytes(&e.queued.wire.1)
-                {
+                match coevo_common::genotype::brain::BrainGenotype::from_le_bytes(
+                    &e.queued.wire.brain,
+                ) {
                     Ok(brain) => evaluated.result.restore_learned_brain(&brain),
                     Err(m) => {
                         tracing::error!(job = id, error = %m, "a queued brain does not decode")
@@ -593,8 +617,7 @@ mod tests {
         let (candidates, _) =
             crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
         let job = candidates[seed as usize % candidates.len()].job.clone();
-        let (json, brain) = coevo_proto::convert::encode_job(&job);
-        QueuedJob::new(seed, seed as usize, (json.into(), brain.into()))
+        QueuedJob::new(seed, seed as usize, WireJob::of(&job))
     }
 
     fn evaluated(q: &JobQueue, id: JobId) -> Evaluated {

@@ -124,9 +124,10 @@ impl CoordinatorService {
                             job_id: l.id,
                             attempt: l.attempt,
                             // Shared with the queue: no copy of the job per lease.
-                            job: l.wire.0.clone(),
+                            job: l.wire.sent.json.clone(),
                             job_format: JOB_FORMAT,
-                            brain: l.wire.1.clone(),
+                            brain: l.wire.sent.brain.clone(),
+                            brain_rows: l.wire.sent.brain_rows.clone(),
                         })
                         .collect(),
                     study_complete,

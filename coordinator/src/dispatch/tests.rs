@@ -49,8 +49,7 @@ fn versions_are_checked_and_named() {
 #[test]
 fn job_ids_are_stable_and_separate_runs() {
     let b = batch(2);
-    let (json, brain) = coevo_proto::convert::encode_job(b[0].job);
-    let w: WireJob = (json.into(), brain.into());
+    let w = WireJob::of(b[0].job);
     assert_eq!(job_id(1, 0, &w), job_id(1, 0, &w));
     assert_ne!(
         job_id(1, 0, &w),

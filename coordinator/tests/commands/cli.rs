@@ -394,6 +394,9 @@ fn bench_dispatch_drives_fake_workers_in_another_process_and_reports_its_figures
     assert_eq!(r["workers_connected"], 3, "{r}");
     assert_eq!(r["jobs"], 24, "{r}");
     assert_eq!(r["job_brain_bytes"], 440 * 14 * 8, "paper-size brains");
+    // Of which a job carries only its body's rows (at most 10 of 440).
+    let sent = r["job_wire_bytes_mean"].as_f64().unwrap();
+    assert!(sent > 100.0 && sent < 20_000.0, "{r}");
     let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {r}"));
     assert!(f("jobs_per_second") > 0.0);
     assert!(f("lease_latency_p50_ms") >= 0.0);

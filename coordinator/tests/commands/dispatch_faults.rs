@@ -344,9 +344,13 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
                 .unwrap()
                 .into_inner()
                 .jobs;
-            let job =
-                coevo_proto::convert::decode_job(jobs[0].job_format, &jobs[0].job, &jobs[0].brain)
-                    .unwrap();
+            let job = coevo_proto::convert::decode_job(
+                jobs[0].job_format,
+                &jobs[0].job,
+                &jobs[0].brain_rows,
+                &jobs[0].brain,
+            )
+            .unwrap();
             let outcome = match synthetic(FAIL_EVERY)(&job) {
                 Ok(e) => report_result_request::Outcome::Result(
                     coevo_proto::convert::encode_result(&e.result),

@@ -540,19 +540,36 @@ fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
     );
     // The worker freezes with its jobs in hand, so the drain that the first signal starts
     // has something to wait for (until their leases expire); the second signal ends it at
-    // once.
-    signal(&a, "-STOP");
-    terminate(&run.coordinator);
+    // once. A first signal that lands between two generations (a busy machine can make that
+    // window wide) has nothing to drain and ends the run at once: then the run is resumed
+    // and the signals tried again.
+    for attempt in 1.. {
+        signal(&a, "-STOP");
+        terminate(&run.coordinator);
+        let (dir, coordinator) = (run.dir.path(), &mut run.coordinator);
+        assert!(
+            wait_until(Duration::from_secs(20), || log_of(dir, "coordinator")
+                .contains("stopping: no new jobs")
+                || coordinator.try_wait().ok().flatten().is_some()),
+            "the first signal started no drain and did not end the run"
+        );
+        if log_of(dir, "coordinator").contains("stopping: no new jobs") {
+            break;
+        }
+        assert!(
+            attempt < 3,
+            "three first signals in a row landed between generations"
+        );
+        signal(&a, "-CONT");
+        let before = stored(&run.db);
+        run.coordinator = start_coordinator(&run.db, run.port, &run.token, true);
+        assert!(
+            wait_until(LONG, || stored(&run.db) > before),
+            "no progress after resuming"
+        );
+    }
     // The second signal once the first one has been taken (the drain has begun), so that a
     // busy machine cannot merge the two into one.
-    assert!(
-        wait_until(Duration::from_secs(20), || log_of(
-            run.dir.path(),
-            "coordinator"
-        )
-        .contains("stopping: no new jobs")),
-        "the first signal started no drain"
-    );
     std::thread::sleep(Duration::from_millis(100));
     terminate(&run.coordinator);
     let status = wait_exit(&mut run.coordinator, Duration::from_secs(10))

@@ -72,13 +72,16 @@ async fn refusals_are_clear_and_change_nothing() {
     let science = coevo_common::SCIENCE_VERSION;
 
     // Versions: both named.
-    let e = c.register(register(1, science)).await.unwrap_err();
-    assert_eq!(e.code(), Code::FailedPrecondition);
-    assert!(
-        e.message().contains("protocol 1") && e.message().contains(&format!("protocol {p}")),
-        "{}",
-        e.message()
-    );
+    for old in [1, p - 1] {
+        let e = c.register(register(old, science)).await.unwrap_err();
+        assert_eq!(e.code(), Code::FailedPrecondition);
+        assert!(
+            e.message().contains(&format!("protocol {old}"))
+                && e.message().contains(&format!("protocol {p}")),
+            "{}",
+            e.message()
+        );
+    }
     let e = c.register(register(p, 999)).await.unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
     assert!(e.message().contains("science 999"), "{}", e.message());
@@ -144,7 +147,19 @@ async fn refusals_are_clear_and_change_nothing() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::NotFound);
-    let decoded = coevo_proto::convert::decode_job(job.job_format, &job.job, &job.brain).unwrap();
+    let decoded =
+        coevo_proto::convert::decode_job(job.job_format, &job.job, &job.brain_rows, &job.brain)
+            .unwrap();
+    // Only the rows the body reads travel (protocol version 3), 14 f64 each.
+    assert_eq!(job.brain.len(), job.brain_rows.len() * 14 * 8);
+    assert!(job.brain_rows.len() <= 20, "{:?}", job.brain_rows);
+    assert_eq!(
+        decoded.brain_rows().unwrap_or_default(),
+        job.brain_rows
+            .iter()
+            .map(|&r| r as usize)
+            .collect::<Vec<_>>()
+    );
     let e = c
         .report_result(report(
             job.job_id,
