@@ -65,12 +65,7 @@ pub fn synthetic(fail_every: u64) -> EvalFn {
         }
         // Of what a worker is sent, so a job decoded from it gives the same digest.
         let wire = coevo_proto::convert::encode_job(job);
-        let rows: Vec<u8> = wire
-            .brain_rows
-            .iter()
-            .flat_map(|r| r.to_le_bytes())
-            .collect();
-        let d = coevo_proto::convert::digest(&[&wire.json, &rows, &wire.brain]);
+        let d = coevo_proto::convert::digest(&[&wire.json, &wire.rows_le_bytes(), &wire.brain]);
         let mut result = placeholder(job);
         result.pre_fitness = (d % 1000) as f64 / 1000.0;
         result.post_fitness = result.pre_fitness + ((d >> 10) % 1000) as f64 / 1000.0;

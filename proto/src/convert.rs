@@ -54,6 +54,16 @@ pub struct EncodedJob {
     pub brain: crate::Bytes,
 }
 
+impl EncodedJob {
+    /// The rows as little-endian u32 bytes (for digests of what a worker is sent).
+    pub fn rows_le_bytes(&self) -> Vec<u8> {
+        self.brain_rows
+            .iter()
+            .flat_map(|r| r.to_le_bytes())
+            .collect()
+    }
+}
+
 /// Encodes a job for a worker: its JSON without the brain, and only the brain rows its body
 /// reads ([`Job::brain_rows`]; none when the body cannot be laid out). The job a worker
 /// decodes from it has zeros in every other row and evaluates to the same bits.

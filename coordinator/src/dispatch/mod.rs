@@ -185,13 +185,16 @@ pub struct Dispatch {
     config: DispatchConfig,
 }
 
-/// The id of a job: a digest of its run, individual and wire bytes (see [`queue::JobId`]).
+/// The id of a job: a digest of its run, individual and the bytes a worker is sent (see
+/// [`queue::JobId`]; the brain rows the body reads, not the whole 49 KB brain: a digest of
+/// that was 5% of a 1,000-worker batch's coordinator time).
 pub fn job_id(run: i64, individual: u64, wire: &WireJob) -> JobId {
     convert::digest(&[
         &run.to_le_bytes(),
         &individual.to_le_bytes(),
         &wire.sent.json,
-        &wire.brain,
+        &wire.sent.rows_le_bytes(),
+        &wire.sent.brain,
     ])
 }
 
