@@ -5,7 +5,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fds = protox::compile(["coevo/v1/coordinator.proto"], ["."])?;
     tonic_prost_build::configure()
         // A leased job's bytes are shared with the coordinator's queue (one copy of each
-        // 49 KB brain however many leases and answers hold it), not copied per lease.
+        // job's JSON and brain rows however many leases and answers hold it), not copied per
+        // lease.
         .bytes(".coevo.v1.LeasedJob")
         .build_server(true)
         .build_client(true)

@@ -183,7 +183,8 @@ impl Drop for QueueEvaluator {
 fn local_thread(dispatch: &Dispatch, eval: &(dyn Fn(&Job) -> JobOutcome + Send + Sync)) {
     while let Some(leased) = dispatch.lease_local(Duration::from_millis(500)) {
         for l in leased {
-            // From the wire form, as a worker gets it (the queue keeps no other copy).
+            // From the wire form, exactly as a worker gets it (only the body's brain rows; the
+            // queue restores the learned brain into the whole one when the result arrives).
             let outcome = crate::dispatch::queue::decode_wire(&l.wire)
                 .map_err(|e| JobFailure::new(FailureKind::InvalidJob, e.to_string()))
                 .and_then(|job| eval(&job))

@@ -5,7 +5,7 @@
 use crate::{JOB_FORMAT, RESULT_FORMAT};
 use coevo_common::SCIENCE_VERSION;
 use coevo_common::evaluate::{Job, JobResult};
-use coevo_common::genotype::brain::BrainGenotype;
+use coevo_common::genotype::brain::{BrainGenotype, ROWS};
 
 /// Why a message was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -100,6 +100,12 @@ pub fn decode_job(
     }
     let invalid = |what, message: String| WireError::Invalid { what, message };
     let wire: WireJob = serde_json::from_slice(bytes).map_err(|e| invalid("job", e.to_string()))?;
+    if brain_rows.len() > ROWS {
+        return Err(invalid(
+            "brain",
+            format!("{} brain rows sent, a brain has {ROWS}", brain_rows.len()),
+        ));
+    }
     let rows: Vec<usize> = brain_rows.iter().map(|&r| r as usize).collect();
     let brain = BrainGenotype::from_rows_le_bytes(&rows, brain).map_err(|m| invalid("brain", m))?;
     let job = Job {
@@ -116,6 +122,16 @@ pub fn decode_job(
             what: "job config",
             message,
         })?;
+    // The rows sent must be the ones the body reads: a zero in a row it reads would change the
+    // result silently.
+    if let Some(read) = job.brain_rows()
+        && read != rows
+    {
+        return Err(invalid(
+            "brain",
+            format!("the body reads brain rows {read:?}, but rows {rows:?} were sent"),
+        ));
+    }
     Ok(job)
 }
 
@@ -200,5 +216,100 @@ mod digest_tests {
         assert_eq!(digest(&[b"coevo"]), 0x9f65_d4e6_b89e_6172);
         assert_ne!(digest(&[b"ab", b"c"]), digest(&[b"a", b"bc"]));
         assert_ne!(digest(&[b"job"]), digest(&[b"jo"]));
+    }
+}
+
+#[cfg(test)]
+mod job_tests {
+    use super::*;
+    use coevo_common::config::EvalConfig;
+    use coevo_common::develop::QueryMechanism;
+    use coevo_common::genotype::BodyGenotype;
+    use coevo_common::genotype::cppn::{CppnMutationConfig, InnovationTracker};
+    use coevo_common::rng::from_u64;
+
+    /// A job whose body has at least two hinges.
+    fn job() -> Job {
+        let mut tracker = InnovationTracker::new();
+        (0..)
+            .map(|seed| Job {
+                body: BodyGenotype::random(
+                    &mut tracker,
+                    &CppnMutationConfig::default(),
+                    &mut from_u64(seed),
+                ),
+                brain: BrainGenotype::random(&mut from_u64(1000 + seed)),
+                query: QueryMechanism::Bfs,
+                config: EvalConfig::default(),
+                seed,
+                learn: true,
+            })
+            .find(|j| j.brain_rows().is_some_and(|r| r.len() >= 2))
+            .unwrap()
+    }
+
+    fn decode(e: &EncodedJob) -> Result<Job, WireError> {
+        decode_job(JOB_FORMAT, &e.json, &e.brain_rows, &e.brain)
+    }
+
+    #[test]
+    fn a_job_travels_with_its_bodys_rows_only() {
+        let job = job();
+        let e = encode_job(&job);
+        let rows = job.brain_rows().unwrap();
+        assert_eq!(e.brain_rows.len(), rows.len());
+        assert_eq!(e.brain.len(), rows.len() * 14 * 8);
+        let back = decode(&e).unwrap();
+        assert_eq!((back.body.clone(), back.seed), (job.body.clone(), job.seed));
+        for r in 0..ROWS {
+            for s in 0..14 {
+                let expected = if rows.contains(&r) {
+                    job.brain.get(r, s)
+                } else {
+                    0.0
+                };
+                assert_eq!(back.brain.get(r, s).to_bits(), expected.to_bits());
+            }
+        }
+        // Encoding what a worker decoded gives the same bytes (the digests agree).
+        assert_eq!(encode_job(&back), e);
+    }
+
+    #[test]
+    fn rows_that_are_not_the_bodys_are_refused_with_the_reason() {
+        let e = encode_job(&job());
+        let refused = |e: &EncodedJob| decode(e).unwrap_err().to_string();
+        // A row missing (and its bytes with it): the body would read a zero.
+        let mut missing = e.clone();
+        missing.brain_rows.pop();
+        missing.brain = e.brain.slice(..e.brain.len() - 14 * 8);
+        assert!(
+            refused(&missing).contains("but rows"),
+            "{}",
+            refused(&missing)
+        );
+        // A row the body does not read, added.
+        let mut extra = e.clone();
+        let spare = (0..ROWS as u32)
+            .find(|r| !e.brain_rows.contains(r))
+            .unwrap();
+        extra.brain_rows.push(spare);
+        extra.brain_rows.sort_unstable();
+        extra.brain = [&e.brain[..], &[0u8; 14 * 8]].concat().into();
+        assert!(refused(&extra).contains("but rows"), "{}", refused(&extra));
+        // More rows than a brain has, out of range, or repeated.
+        let mut many = e.clone();
+        many.brain_rows = vec![0; ROWS + 1];
+        assert!(refused(&many).contains("441 brain rows sent"));
+        let mut out = e.clone();
+        *out.brain_rows.last_mut().unwrap() = 440;
+        assert!(refused(&out).contains("row 440 is out of range"));
+        let mut twice = e.clone();
+        twice.brain_rows[1] = twice.brain_rows[0];
+        assert!(refused(&twice).contains("strictly increasing"));
+        // A brain of the wrong length.
+        let mut short = e.clone();
+        short.brain = e.brain.slice(1..);
+        assert!(refused(&short).contains("bytes"), "{}", refused(&short));
     }
 }

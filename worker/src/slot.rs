@@ -19,8 +19,8 @@ use std::time::Duration;
 use tokio::sync::{Mutex, OwnedSemaphorePermit, Semaphore, mpsc};
 use tonic::Code;
 
-/// The most jobs one fetch asks for (a paper job is about 52 KB on the wire: 64 stay far
-/// below the 16 MiB message limit, whatever the thread count).
+/// The most jobs one fetch asks for (a paper job is about 3 KB on the wire, its body's brain
+/// rows included: 64 stay far below the 16 MiB message limit, whatever the thread count).
 const MAX_JOBS_PER_FETCH: usize = 64;
 
 /// A job for a slot, with the idle-slot permit it holds until the slot is done with it.

@@ -343,9 +343,13 @@ fn some_rows_round_trip_with_zeros_elsewhere_and_refuse_corruption() {
 fn a_layouts_rows_are_the_distinct_rows_of_its_entries() {
     let layout = BrainLayout::of(&plus_with_arms()).unwrap();
     let rows = layout.rows();
-    let expected: BTreeSet<usize> = layout.entries().iter().map(|&(r, _)| r).collect();
-    assert_eq!(rows, expected.into_iter().collect::<Vec<_>>());
-    assert!(rows.len() >= 2 && rows.len() <= layout.len());
+    // One row per hinge, whatever its connections: the hinges' own cells, increasing.
+    let mut own: Vec<usize> = layout.hinges().iter().map(|h| h.row).collect();
+    own.sort_unstable();
+    own.dedup();
+    assert_eq!(rows, own);
+    assert!(rows.windows(2).all(|w| w[0] < w[1]));
+    assert!(rows.len() >= 2 && rows.len() < layout.len());
     // Extraction reads nothing outside them.
     let brain = BrainGenotype::random(&mut from_u64(10));
     let only = BrainGenotype::from_rows_le_bytes(&rows, &brain.rows_to_le_bytes(&rows)).unwrap();

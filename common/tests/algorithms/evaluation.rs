@@ -104,6 +104,48 @@ fn only_the_brain_rows_of_the_body_matter() {
     let mut bare = job.clone();
     bare.config.develop.max_modules = 1;
     assert_eq!(bare.brain_rows(), Some(vec![]));
+    // And so for many bodies of both query mechanisms (3-D ones, and hinges in the core's
+    // column with its row 220, among them): the inherited brain's simulation is the same.
+    let mut tracker = InnovationTracker::new();
+    let (mut compared, mut rows_seen) = (0, std::collections::BTreeSet::new());
+    for individual in 0..60 {
+        let id = |purpose| StreamId {
+            purpose,
+            generation: 0,
+            individual,
+        };
+        let body = BodyGenotype::random(
+            &mut tracker,
+            &CppnMutationConfig::default(),
+            &mut stream(Seed(5), id(Purpose::InitialBody)),
+        );
+        let query = if individual % 2 == 0 {
+            QueryMechanism::Bfs
+        } else {
+            QueryMechanism::Random
+        };
+        let mut whole = Job {
+            body,
+            brain: BrainGenotype::random(&mut stream(Seed(5), id(Purpose::InitialBrain))),
+            query,
+            config: job.config.clone(),
+            seed: individual,
+            learn: false,
+        };
+        whole.config.task.sim_seconds = 2.0;
+        let Some(rows) = whole.brain_rows().filter(|r| !r.is_empty()) else {
+            continue;
+        };
+        rows_seen.extend(rows.iter().copied());
+        let mut sparse = whole.clone();
+        sparse.brain =
+            BrainGenotype::from_rows_le_bytes(&rows, &whole.brain.rows_to_le_bytes(&rows)).unwrap();
+        let (a, b) = (evaluate(&whole).unwrap(), evaluate(&sparse).unwrap());
+        assert_eq!(bits(&a), bits(&b), "individual {individual}");
+        compared += 1;
+    }
+    assert!(compared >= 20, "only {compared} bodies with hinges");
+    assert!(rows_seen.len() >= 10, "rows {rows_seen:?}");
 }
 
 /// Pins the exact result of one job. If this fails after a change that was meant to alter the

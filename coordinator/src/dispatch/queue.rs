@@ -30,13 +30,14 @@ pub type WorkerId = String;
 
 /// The wire form of a job: what a worker is sent (its JSON and the brain rows its body reads;
 /// shared: a lease, and the answer that carries it, hold the same bytes), and the whole
-/// inherited brain, which the job's id and the Lamarckian write-back need.
+/// inherited brain, which the Lamarckian write-back needs (a worker's result holds only the
+/// learned weights: [`JobResult::restore_learned_brain`] puts them into this brain).
 #[derive(Debug, Clone)]
 pub struct WireJob {
     /// What a worker gets.
     pub sent: coevo_proto::convert::EncodedJob,
-    /// The job's whole brain genotype, 440 x 14 little-endian f64.
-    pub brain: coevo_proto::Bytes,
+    /// The job's whole brain genotype.
+    pub brain: std::sync::Arc<coevo_common::genotype::brain::BrainGenotype>,
 }
 
 impl WireJob {
@@ -44,7 +45,7 @@ impl WireJob {
     pub fn of(job: &Job) -> WireJob {
         WireJob {
             sent: coevo_proto::convert::encode_job(job),
-            brain: job.brain.to_le_bytes().into(),
+            brain: std::sync::Arc::new(job.brain.clone()),
         }
     }
 }
@@ -67,13 +68,16 @@ impl QueuedJob {
         QueuedJob { id, index, wire }
     }
 
-    /// The job, decoded from its wire form (which was encoded from a valid job).
+    /// The job as a worker gets it, decoded from its wire form (which was encoded from a valid
+    /// job): its brain holds only the rows its body reads, every other row is zero (the whole
+    /// brain is `wire.brain`).
     pub fn job(&self) -> Result<Job, coevo_proto::convert::WireError> {
         decode_wire(&self.wire)
     }
 }
 
-/// A job from its wire form.
+/// A job from its wire form, as a worker gets it (only its body's brain rows; the others
+/// zero).
 pub fn decode_wire(wire: &WireJob) -> Result<Job, coevo_proto::convert::WireError> {
     let sent = &wire.sent;
     coevo_proto::convert::decode_job(
@@ -486,15 +490,9 @@ impl JobQueue {
                 identical: false,
             }),
             JobState::Queued | JobState::Running { .. } => {
-                // The Lamarckian write-back needs the inherited brain: from the wire bytes.
-                match coevo_common::genotype::brain::BrainGenotype::from_le_bytes(
-                    &e.queued.wire.brain,
-                ) {
-                    Ok(brain) => evaluated.result.restore_learned_brain(&brain),
-                    Err(m) => {
-                        tracing::error!(job = id, error = %m, "a queued brain does not decode")
-                    }
-                }
+                // The Lamarckian write-back into the whole inherited brain (the worker had
+                // only its body's rows).
+                evaluated.result.restore_learned_brain(&e.queued.wire.brain);
                 Self::unhold(&mut self.held, id, &e.state);
                 e.state = JobState::Done {
                     worker: worker.to_string(),

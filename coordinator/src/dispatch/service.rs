@@ -36,7 +36,7 @@ pub struct CoordinatorService {
 const MAX_WAIT: Duration = Duration::from_secs(30);
 /// The most slots a worker may have, and the most job ids a heartbeat may list.
 const MAX_SLOTS: u32 = 4096;
-/// The most jobs one fetch answer carries (paper jobs are about 52 KB: far below the message
+/// The most jobs one fetch answer carries (paper jobs are about 3 KB: far below the message
 /// size limit); a worker with more idle slots asks again.
 const MAX_JOBS_PER_ANSWER: usize = 64;
 /// The longest worker name or id accepted.

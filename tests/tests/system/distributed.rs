@@ -553,13 +553,21 @@ fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
                 || coordinator.try_wait().ok().flatten().is_some()),
             "the first signal started no drain and did not end the run"
         );
-        if log_of(dir, "coordinator").contains("stopping: no new jobs") {
+        // A drain with jobs in flight (the line names how many) goes on until their leases
+        // expire; one with none ends the run at once, like a signal between generations.
+        let log = log_of(dir, "coordinator");
+        let draining = log
+            .lines()
+            .find(|l| l.contains("stopping: no new jobs"))
+            .is_some_and(|l| !l.contains("running=0"));
+        if draining && coordinator.try_wait().ok().flatten().is_none() {
             break;
         }
         assert!(
             attempt < 3,
-            "three first signals in a row landed between generations"
+            "three first signals in a row found nothing in flight: {log}"
         );
+        wait_exit(coordinator, Duration::from_secs(20)).expect("the run ended");
         signal(&a, "-CONT");
         let before = stored(&run.db);
         run.coordinator = start_coordinator(&run.db, run.port, &run.token, true);
