@@ -69,9 +69,14 @@ if [ "$status" -gt 128 ]; then
   [ "$again" = 127 ] || status=$again
 fi
 set -e
-if [ "$status" = 0 ] && "${bin}coevo" status --db "$db" --json | grep -q '"complete": true'; then
-  touch "$dir/study.complete"
-  rm -f "$dir/coordinator.url"
-  echo "the study is complete: $db"
+# The status is read whole, not piped into `grep -q`: under pipefail, grep quitting at its
+# match could fail the pipeline (the writer's broken pipe) and leave no marker.
+if [ "$status" = 0 ]; then
+  state=$("${bin}coevo" status --db "$db" --json || true)
+  if [[ $state == *'"complete": true'* ]]; then
+    touch "$dir/study.complete"
+    rm -f "$dir/coordinator.url"
+    echo "the study is complete: $db"
+  fi
 fi
 exit "$status"
