@@ -102,8 +102,8 @@ impl Job {
     /// The brain rows this job's evaluation reads: those of its body's brain layout
     /// ([`crate::genotype::brain::BrainLayout::rows`]), increasing. None when the config is
     /// invalid or the body cannot be laid out: its evaluation then fails before it reads the
-    /// brain. Every other row may be
-    /// anything (the coordinator sends workers only these rows; the result is the same bits).
+    /// brain. Every other row may be anything (the coordinator sends workers only these rows;
+    /// the result is the same bits).
     pub fn brain_rows(&self) -> Option<Vec<usize>> {
         self.config.validate().ok()?;
         let tree = develop(&self.body, self.query, &self.config.develop);

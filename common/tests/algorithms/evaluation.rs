@@ -13,6 +13,34 @@ use coevo_common::mjcf::to_mjcf;
 use coevo_common::rng::{Purpose, Seed, StreamId, stream};
 use coevo_common::scene::{CollisionShapes, Layout};
 
+/// The random initial genotypes of `individual` under run seed `seed`, as a job with `config`
+/// (job seed 99, learning).
+fn random_job(
+    tracker: &mut InnovationTracker,
+    seed: u64,
+    individual: u64,
+    query: QueryMechanism,
+    config: &EvalConfig,
+) -> Job {
+    let id = |purpose| StreamId {
+        purpose,
+        generation: 0,
+        individual,
+    };
+    Job {
+        body: BodyGenotype::random(
+            tracker,
+            &CppnMutationConfig::default(),
+            &mut stream(Seed(seed), id(Purpose::InitialBody)),
+        ),
+        brain: BrainGenotype::random(&mut stream(Seed(seed), id(Purpose::InitialBrain))),
+        query,
+        config: config.clone(),
+        seed: 99,
+        learn: true,
+    }
+}
+
 /// A small job: the first random genotype of seed 3 with at least two hinges under BFS, 5 s
 /// episodes, one RevDE iteration (40 simulations).
 fn small_job() -> Job {
@@ -20,30 +48,13 @@ fn small_job() -> Job {
     let mut config = EvalConfig::default();
     config.task.sim_seconds = 5.0;
     config.learning.iterations = 1;
-    for individual in 0.. {
-        let id = |purpose| StreamId {
-            purpose,
-            generation: 0,
-            individual,
-        };
-        let body = BodyGenotype::random(
-            &mut tracker,
-            &CppnMutationConfig::default(),
-            &mut stream(Seed(3), id(Purpose::InitialBody)),
-        );
-        let tree = coevo_common::develop::develop(&body, QueryMechanism::Bfs, &config.develop);
-        if coevo_common::measures::measure(&tree, 10).unwrap().h >= 2 {
-            return Job {
-                body,
-                brain: BrainGenotype::random(&mut stream(Seed(3), id(Purpose::InitialBrain))),
-                query: QueryMechanism::Bfs,
-                config,
-                seed: 99,
-                learn: true,
-            };
-        }
-    }
-    unreachable!()
+    (0..)
+        .map(|individual| random_job(&mut tracker, 3, individual, QueryMechanism::Bfs, &config))
+        .find(|job| {
+            let tree = coevo_common::develop::develop(&job.body, job.query, &job.config.develop);
+            coevo_common::measures::measure(&tree, 10).unwrap().h >= 2
+        })
+        .unwrap()
 }
 
 fn bits(r: &JobResult) -> (u64, u64, Vec<u64>) {
@@ -108,31 +119,16 @@ fn only_the_brain_rows_of_the_body_matter() {
     // column with its row 220, among them): the inherited brain's simulation is the same.
     let mut tracker = InnovationTracker::new();
     let (mut compared, mut rows_seen) = (0, std::collections::BTreeSet::new());
+    let mut config = job.config.clone();
+    config.task.sim_seconds = 2.0;
     for individual in 0..60 {
-        let id = |purpose| StreamId {
-            purpose,
-            generation: 0,
-            individual,
-        };
-        let body = BodyGenotype::random(
-            &mut tracker,
-            &CppnMutationConfig::default(),
-            &mut stream(Seed(5), id(Purpose::InitialBody)),
-        );
         let query = if individual % 2 == 0 {
             QueryMechanism::Bfs
         } else {
             QueryMechanism::Random
         };
-        let mut whole = Job {
-            body,
-            brain: BrainGenotype::random(&mut stream(Seed(5), id(Purpose::InitialBrain))),
-            query,
-            config: job.config.clone(),
-            seed: individual,
-            learn: false,
-        };
-        whole.config.task.sim_seconds = 2.0;
+        let mut whole = random_job(&mut tracker, 5, individual, query, &config);
+        whole.learn = false;
         let Some(rows) = whole.brain_rows().filter(|r| !r.is_empty()) else {
             continue;
         };
