@@ -53,7 +53,9 @@ pub fn run(
     worker_command: std::process::Command,
 ) -> anyhow::Result<Value> {
     let dir = tempfile::tempdir()?;
-    let store = Store::create(&dir.path().join("bench.sqlite"))?;
+    let mut store = Store::create(&dir.path().join("bench.sqlite"))?;
+    // As a study's driver stores: checkpoints on their own thread.
+    store.checkpoint_in_background()?;
     // The paper's configuration: its brains are 440 x 14.
     let mut config = Preset::Paper.config();
     config.population = options.jobs.max(2);

@@ -254,7 +254,8 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
 /// Creates the database of a new experiment from the preset, the `--config` file's
 /// experiment keys and `plan`, or (with `resume`) opens the stored one; in `journal` mode
 /// when given (a new database: WAL otherwise; a resumed one keeps its own), with a warning
-/// when the database is in WAL mode on a network file system.
+/// when the database is in WAL mode on a network file system. In WAL mode its checkpoints
+/// run on a thread of their own ([`crate::storage::checkpoint`]).
 pub fn open_experiment(
     config: &ConfigArgs,
     experiment_toml: Option<&str>,
@@ -263,7 +264,7 @@ pub fn open_experiment(
     journal: Option<JournalMode>,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<Store, ExecutionError> {
-    let store = if resume {
+    let mut store = if resume {
         if experiment_toml.is_some() {
             return Err(ExecutionError::Setting(
                 "with --resume the stored configuration is kept: --config may hold only a [dispatch] table".into(),
@@ -288,6 +289,7 @@ pub fn open_experiment(
             "the database is on a network file system ({fs}) in WAL mode, which SQLite does not support there: use --journal-mode delete (or a local disk)"
         );
     }
+    store.checkpoint_in_background()?;
     Ok(store)
 }
 

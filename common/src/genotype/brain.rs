@@ -12,6 +12,7 @@ use crate::body::tree::{BodyTree, ModuleType};
 use crate::rng::{chance, gaussian, normal};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Rows of the brain genotype.
 pub const ROWS: usize = 440;
@@ -82,9 +83,14 @@ impl Default for BrainMutationConfig {
 }
 
 /// The direct-encoded brain: ROWS x SLOTS weights, row-major.
+///
+/// The weights are shared between clones and copied on the first write
+/// ([`Arc::make_mut`]): a job, its queue entry, the stored individual and a Lamarckian
+/// child's starting point are the same 49 KB until one of them changes, which kept a
+/// coordinator from holding several copies of every brain of a batch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BrainGenotype {
-    weights: Vec<f64>,
+    weights: Arc<Vec<f64>>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -102,7 +108,7 @@ impl Serialize for BrainGenotype {
             format: BRAIN_FORMAT,
             rows: ROWS,
             slots: SLOTS,
-            weights: self.weights.clone(),
+            weights: self.weights.to_vec(),
         }
         .serialize(s)
     }
@@ -133,7 +139,9 @@ impl<'de> Deserialize<'de> for BrainGenotype {
                 i % SLOTS
             )));
         }
-        Ok(BrainGenotype { weights: f.weights })
+        Ok(BrainGenotype {
+            weights: Arc::new(f.weights),
+        })
     }
 }
 
@@ -141,20 +149,20 @@ impl BrainGenotype {
     /// All weights zero.
     pub fn zeros() -> BrainGenotype {
         BrainGenotype {
-            weights: vec![0.0; ROWS * SLOTS],
+            weights: Arc::new(vec![0.0; ROWS * SLOTS]),
         }
     }
 
     /// Every weight drawn from N(0, 1), row by row.
     pub fn random<R: Rng + ?Sized>(rng: &mut R) -> BrainGenotype {
         BrainGenotype {
-            weights: (0..ROWS * SLOTS).map(|_| normal(rng)).collect(),
+            weights: Arc::new((0..ROWS * SLOTS).map(|_| normal(rng)).collect()),
         }
     }
 
     /// Each weight, with probability `rate`, gets N(0, sigma) added.
     pub fn mutate<R: Rng + ?Sized>(&mut self, config: &BrainMutationConfig, rng: &mut R) {
-        for w in &mut self.weights {
+        for w in Arc::make_mut(&mut self.weights).iter_mut() {
             if chance(rng, config.rate) {
                 *w += gaussian(rng, 0.0, config.sigma);
             }
@@ -168,7 +176,7 @@ impl BrainGenotype {
 
     /// Sets the weight at (row, slot).
     pub fn set(&mut self, row: usize, slot: usize, value: f64) {
-        self.weights[row * SLOTS + slot] = value;
+        Arc::make_mut(&mut self.weights)[row * SLOTS + slot] = value;
     }
 
     /// All weights, row-major.
@@ -179,6 +187,16 @@ impl BrainGenotype {
     /// The weights as little-endian f64 bytes, row-major (the compact binary form).
     pub fn to_le_bytes(&self) -> Vec<u8> {
         self.weights.iter().flat_map(|w| w.to_le_bytes()).collect()
+    }
+
+    /// The compact binary form ([`BrainGenotype::to_le_bytes`]) without a copy where the
+    /// machine itself is little-endian (the weights' own bytes), a copy elsewhere.
+    pub fn le_bytes(&self) -> std::borrow::Cow<'_, [u8]> {
+        if cfg!(target_endian = "little") {
+            std::borrow::Cow::Borrowed(bytemuck::cast_slice(self.weights.as_slice()))
+        } else {
+            std::borrow::Cow::Owned(self.to_le_bytes())
+        }
     }
 
     /// Reads the compact binary form, refusing a wrong length or a non-finite weight.
@@ -198,7 +216,9 @@ impl BrainGenotype {
                 i % SLOTS
             ));
         }
-        Ok(BrainGenotype { weights })
+        Ok(BrainGenotype {
+            weights: Arc::new(weights),
+        })
     }
 
     /// The weights of `rows` (in that order) as little-endian f64 bytes, SLOTS per row: the

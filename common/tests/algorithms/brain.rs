@@ -288,10 +288,51 @@ fn couplings_are_antisymmetric_and_conserve_energy() {
 }
 
 #[test]
+fn a_clone_shares_its_weights_until_either_is_changed() {
+    let brain = BrainGenotype::random(&mut from_u64(8));
+    let mut written = brain.clone();
+    assert_eq!(
+        written.weights().as_ptr(),
+        brain.weights().as_ptr(),
+        "shared"
+    );
+    let old = brain.get(3, 4);
+    written.set(3, 4, old + 1.0);
+    assert_ne!(written.weights().as_ptr(), brain.weights().as_ptr());
+    assert_eq!(brain.get(3, 4), old, "the original is untouched");
+    assert_eq!(written.get(3, 4), old + 1.0);
+    let mut mutated = brain.clone();
+    mutated.mutate(
+        &BrainMutationConfig {
+            rate: 1.0,
+            sigma: 1.0,
+        },
+        &mut from_u64(9),
+    );
+    assert!(
+        mutated
+            .weights()
+            .iter()
+            .zip(brain.weights())
+            .all(|(a, b)| a != b)
+    );
+    assert_eq!(
+        brain,
+        BrainGenotype::from_le_bytes(&brain.to_le_bytes()).unwrap()
+    );
+}
+
+#[test]
 fn the_binary_form_round_trips_and_refuses_corruption() {
     let brain = BrainGenotype::random(&mut from_u64(8));
     let bytes = brain.to_le_bytes();
     assert_eq!(bytes.len(), ROWS * SLOTS * 8);
+    assert_eq!(
+        &*brain.le_bytes(),
+        &bytes[..],
+        "the borrowed form is the same bytes"
+    );
+    assert_eq!(bytes[..8], brain.get(0, 0).to_le_bytes());
     assert_eq!(BrainGenotype::from_le_bytes(&bytes).unwrap(), brain);
     assert!(
         BrainGenotype::from_le_bytes(&bytes[1..])

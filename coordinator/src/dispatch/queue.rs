@@ -36,8 +36,9 @@ pub type WorkerId = String;
 pub struct WireJob {
     /// What a worker gets.
     pub sent: coevo_proto::convert::EncodedJob,
-    /// The job's whole brain genotype.
-    pub brain: std::sync::Arc<coevo_common::genotype::brain::BrainGenotype>,
+    /// The job's whole brain genotype (its weights shared with the driver's copy, not a
+    /// second 49 KB).
+    pub brain: coevo_common::genotype::brain::BrainGenotype,
 }
 
 impl WireJob {
@@ -45,7 +46,7 @@ impl WireJob {
     pub fn of(job: &Job) -> WireJob {
         WireJob {
             sent: coevo_proto::convert::encode_job(job),
-            brain: std::sync::Arc::new(job.brain.clone()),
+            brain: job.brain.clone(),
         }
     }
 }

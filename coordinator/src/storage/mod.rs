@@ -4,6 +4,7 @@
 //! loses at most the jobs in flight and never half a row), and each completed generation's population and innovation tracker, which is all
 //! a resumed run needs.
 
+pub mod checkpoint;
 pub mod file_system;
 pub mod schema;
 
@@ -79,6 +80,14 @@ pub enum StoreError {
         asked: JournalMode,
         /// The mode SQLite reports.
         kept: String,
+    },
+    /// The background checkpoint thread did not start.
+    #[error("database {}: cannot start its checkpoint thread: {source}", path.display())]
+    Thread {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
     },
     /// A stored value does not decode.
     #[error("database {}: corrupt {what}: {message}", path.display())]
@@ -167,6 +176,9 @@ coevo_common::named_enum!(JournalMode, "journal mode", {
 
 /// An open coevo database.
 pub struct Store {
+    // Declared before `conn`, so dropped first: the checkpoint thread's last checkpoint and
+    // its connection end before the writer's (whose close then finds little left to copy).
+    checkpointer: Option<checkpoint::Checkpointer>,
     conn: Connection,
     path: PathBuf,
 }
@@ -217,6 +229,27 @@ impl Store {
             });
         }
         Ok(())
+    }
+
+    /// Moves WAL checkpoints to a thread of their own (see [`checkpoint`]), for the writer
+    /// of a study: the thread that stores results no longer copies every page a second time
+    /// nor waits for the syncs. Does nothing in rollback-journal mode, or when running
+    /// already.
+    pub fn checkpoint_in_background(&mut self) -> Result<(), StoreError> {
+        if self.checkpointer.is_some()
+            || !self
+                .journal_mode()?
+                .eq_ignore_ascii_case(JournalMode::Wal.name())
+        {
+            return Ok(());
+        }
+        self.checkpointer = Some(checkpoint::Checkpointer::start(&self.path, &self.conn)?);
+        Ok(())
+    }
+
+    /// Whether checkpoints run on their own thread.
+    pub fn checkpoints_in_background(&self) -> bool {
+        self.checkpointer.is_some()
     }
 
     /// The journal mode in use.
@@ -270,6 +303,7 @@ impl Store {
             source,
         })?;
         let store = Store {
+            checkpointer: None,
             conn,
             path: path.to_path_buf(),
         };
@@ -387,6 +421,7 @@ impl Store {
             })?;
         }
         let store = Store {
+            checkpointer: None,
             conn,
             path: path.to_path_buf(),
         };
@@ -497,6 +532,7 @@ impl Store {
             let now = unix_seconds_now();
             for (run_id, ind) in rows {
                 let r = &ind.result;
+                let brain = ind.brain.le_bytes();
                 insert
                     .execute(params![
                         run_id,
@@ -506,7 +542,7 @@ impl Store {
                         ind.parents.map(|p| p.1 as i64),
                         json(&ind.body),
                         json(&r.tree),
-                        ind.brain.to_le_bytes(),
+                        &*brain,
                         json(&r.learned_weights),
                         r.pre_fitness,
                         r.post_fitness,

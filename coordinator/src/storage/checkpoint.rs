@@ -1,0 +1,179 @@
+//! WAL checkpoints on a thread of their own. In WAL mode every commit appends its pages to
+//! the write-ahead log, and a checkpoint copies them into the database file and syncs it.
+//! SQLite's default runs that checkpoint on the committing connection, inside the commit that
+//! crosses 1,000 pages: the driver thread, which stores every result, then also wrote every
+//! page a second time and waited for the syncs (a fifth of its time in a 1,000-worker
+//! `bench-dispatch`, and up to 80 ms per sync; moving them here alone raised that benchmark
+//! by 15 to 35%, README "Running on many machines"). A [`Checkpointer`] opens a
+//! second connection and runs passive checkpoints on it, which never block the writer (nor
+//! readers such as `coevo status`); the writer keeps an automatic checkpoint only as a
+//! backstop, at [`BACKSTOP_PAGES`], for a checkpointer that falls far behind.
+//!
+//! The log restarts from its beginning once a checkpoint has copied all of it and the writer
+//! starts its next transaction, so its size stays bounded by what is written between two
+//! checkpoints. Nothing here changes what is stored or when a transaction is durable (a
+//! checkpoint only moves committed pages).
+
+use super::StoreError;
+use rusqlite::Connection;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{RecvTimeoutError, Sender, channel};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// How often the checkpointer looks at the log.
+pub const INTERVAL: Duration = Duration::from_millis(100);
+
+/// The writer's own automatic checkpoint, in pages (256 MiB at 16 KiB pages): reached only
+/// when the checkpointer cannot keep up, for instance while a long reader holds an old
+/// snapshot.
+pub const BACKSTOP_PAGES: u32 = 16_384;
+
+/// A running checkpoint thread; stopped (after one last checkpoint) and joined on drop.
+pub struct Checkpointer {
+    stop: Option<Sender<()>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Checkpointer {
+    /// Starts checkpointing `path` (a database in WAL mode) every [`INTERVAL`] on a
+    /// connection of its own. `conn` is the writer's connection: its automatic checkpoint
+    /// is moved out to [`BACKSTOP_PAGES`].
+    pub fn start(path: &Path, writer: &Connection) -> Result<Checkpointer, StoreError> {
+        let sqlite = |source| StoreError::Sqlite {
+            path: path.to_path_buf(),
+            source,
+        };
+        let conn = super::Store::connect(
+            path,
+            rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )?;
+        conn.execute_batch("PRAGMA synchronous = NORMAL;")
+            .map_err(sqlite)?;
+        writer
+            .pragma_update(None, "wal_autocheckpoint", BACKSTOP_PAGES)
+            .map_err(sqlite)?;
+        let (stop, stopped) = channel::<()>();
+        let path_for_error: PathBuf = path.to_path_buf();
+        let path = path_for_error.clone();
+        let thread = std::thread::Builder::new()
+            .name("coevo-checkpoint".into())
+            .spawn(move || {
+                loop {
+                    let last = !matches!(
+                        stopped.recv_timeout(INTERVAL),
+                        Err(RecvTimeoutError::Timeout)
+                    );
+                    if let Err(e) = checkpoint(&conn) {
+                        // Not an error of the study: the pages stay in the log, and the
+                        // next checkpoint (or the writer's backstop) copies them.
+                        tracing::debug!(db = %path.display(), error = %e, "a background checkpoint failed");
+                    }
+                    if last {
+                        return;
+                    }
+                }
+            })
+            .map_err(|source| StoreError::Thread {
+                path: path_for_error.clone(),
+                source,
+            })?;
+        Ok(Checkpointer {
+            stop: Some(stop),
+            thread: Some(thread),
+        })
+    }
+}
+
+/// One passive checkpoint: copies what it can without waiting for anyone.
+fn checkpoint(conn: &Connection) -> Result<(), rusqlite::Error> {
+    conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))
+}
+
+impl Drop for Checkpointer {
+    fn drop(&mut self) {
+        drop(self.stop.take());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::config::Preset;
+    use crate::experiment::ea::{self, Individual};
+    use crate::storage::{JournalMode, Store};
+
+    fn individuals(n: usize) -> (crate::experiment::config::ExperimentConfig, Vec<Individual>) {
+        let mut config = Preset::Smoke.config();
+        config.population = n;
+        let (candidates, _) = ea::initial(&config);
+        let all = candidates
+            .iter()
+            .map(|c| Individual {
+                id: c.id,
+                generation: 0,
+                parents: None,
+                body: c.job.body.clone(),
+                brain: c.job.brain.clone(),
+                result: coevo_common::evaluate::placeholder(&c.job),
+                error: None,
+                cpu_seconds: Some(0.0),
+            })
+            .collect();
+        (config, all)
+    }
+
+    fn wal_autocheckpoint(store: &Store) -> u32 {
+        store
+            .conn
+            .query_row("PRAGMA wal_autocheckpoint", [], |r| r.get(0))
+            .unwrap()
+    }
+
+    #[test]
+    fn background_checkpoints_copy_the_log_into_the_database_while_the_writer_goes_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.sqlite");
+        let mut store = Store::create(&path).unwrap();
+        let (config, all) = individuals(60);
+        let run = store.add_run(0, &config).unwrap();
+        let rows: Vec<(i64, &Individual)> = all.iter().map(|i| (run, i)).collect();
+        let size = || std::fs::metadata(&path).unwrap().len();
+        // Without the thread: 30 rows (1.5 MB, about a hundred 16 KiB pages) stay in the log,
+        // below the writer's automatic checkpoint, so the database file does not grow.
+        store.insert_individuals(&rows[..30]).unwrap();
+        let before = size();
+        std::thread::sleep(3 * INTERVAL);
+        assert_eq!(size(), before, "nothing checkpoints without the thread");
+        assert_eq!(wal_autocheckpoint(&store), 1000, "SQLite's default");
+
+        store.checkpoint_in_background().unwrap();
+        assert!(store.checkpoints_in_background());
+        assert_eq!(wal_autocheckpoint(&store), BACKSTOP_PAGES);
+        store.insert_individuals(&rows[30..]).unwrap();
+        // 60 brains of 49 KB are in the database file within a few checkpoint intervals,
+        // with the writer's connection open and idle.
+        let brains = 60 * 49_280;
+        let t0 = std::time::Instant::now();
+        while size() < brains && t0.elapsed() < std::time::Duration::from_secs(20) {
+            std::thread::sleep(INTERVAL);
+        }
+        assert!(size() >= brains, "{} bytes, before {before}", size());
+        drop(store);
+        let store = Store::open(&path).unwrap();
+        let ids: Vec<_> = all.iter().map(|i| i.id).collect();
+        assert_eq!(store.individuals(run, &ids).unwrap().len(), 60);
+    }
+
+    #[test]
+    fn a_rollback_journal_has_no_checkpoints_to_move() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut store =
+            Store::create_with(&dir.path().join("d.sqlite"), JournalMode::Delete).unwrap();
+        store.checkpoint_in_background().unwrap();
+        assert!(!store.checkpoints_in_background());
+    }
+}
