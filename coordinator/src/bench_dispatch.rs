@@ -4,8 +4,12 @@
 //! workers run in another process (`coevo bench-dispatch-workers`, see [`fake_workers`]) that
 //! behave like real ones: each has its own connection, registers with S slots, heartbeats
 //! at the coordinator's interval listing the jobs it holds, long-polls, sends the token, and
-//! answers each job at once with a result of a real result's size. It reports jobs per
-//! second end to end (first lease to last result stored), the p50 and p99 lease latency
+//! answers each job at once with the job's own result as a worker would send it, without the
+//! physics (its body developed, a learned weight for every weight of its brain layout, so the
+//! coordinator's Lamarckian write-back and storage do a real result's work). The coordinator
+//! keeps every evaluated individual until the batch is done, as the driver does for its
+//! selection. It reports jobs per second end to end (first lease to the last result stored
+//! and checkpointed into the database file), the p50 and p99 lease latency
 //! (a fetch's round trip when a job was waiting), heartbeats per second and the coordinator's
 //! peak resident memory (`VmHWM`), and that memory before the batch.
 
@@ -155,6 +159,9 @@ pub fn run(
     );
     let start = Instant::now();
     let mut stored = 0usize;
+    // As the driver does, every evaluated individual is kept until the batch is done (its
+    // selection needs them), each with its own learned brain.
+    let mut kept: Vec<Individual> = Vec::with_capacity(batch.len());
     evaluator.evaluate(&batch, &mut |group| {
         // As the driver stores them: a group that arrived together in one transaction.
         let mut individuals = Vec::with_capacity(group.len());
@@ -175,8 +182,11 @@ pub fn run(
         let rows: Vec<(i64, &Individual)> = individuals.iter().map(|ind| (run_id, ind)).collect();
         store.insert_individuals(&rows)?;
         stored += rows.len();
+        kept.extend(individuals);
         Ok::<(), anyhow::Error>(())
     })?;
+    // Until every stored page is in the database file too: the log's checkpoints count.
+    store.checkpoint()?;
     let seconds = start.elapsed().as_secs_f64();
     batch_done.store(true, std::sync::atomic::Ordering::SeqCst);
     if let Ok(Some(status)) = watchdog.join() {
@@ -185,6 +195,7 @@ pub fn run(
         );
     }
     let (peak_mb, _) = resident_mb();
+    drop(kept);
     // The batch is done: the fake workers are told, print their figures and exit.
     dispatch.complete_study();
     let mut line = String::new();
@@ -221,12 +232,14 @@ pub fn run(
     }))
 }
 
-/// A result of a real result's size for `job`'s body: a learned weight per brain parameter of
-/// a nine-hinge body and a learning curve of the paper's length.
-fn canned_result(job: &coevo_common::evaluate::Job) -> Vec<u8> {
+/// A result of a real result's size for `job`: a learned weight for every weight its body's
+/// brain layout has (so the coordinator writes them back into a brain of its own, as for a
+/// real result), its tree and measures, and a learning curve of the paper's length.
+fn result_for(job: &coevo_common::evaluate::Job) -> Vec<u8> {
     let mut r = placeholder(job);
+    let weights = coevo_common::genotype::brain::BrainLayout::of(&r.tree).map_or(0, |l| l.len());
     r.invalid = false;
-    r.learned_weights = (0..9 * 14).map(|i| f64::from(i) * 0.001).collect();
+    r.learned_weights = (0..weights).map(|i| i as f64 * 0.001 + 0.5).collect();
     r.learning_curve = (0..11).map(|i| f64::from(i) * 0.01).collect();
     r.simulations = 280;
     coevo_proto::convert::encode_result(&r)
@@ -236,7 +249,7 @@ pub mod fake_workers {
     //! The fake workers of `coevo bench-dispatch`, in their own process: N workers with S
     //! slots each, every one on its own connection, as the real worker does it (token,
     //! registration, heartbeats listing held jobs at the coordinator's interval, long polls),
-    //! answering each job at once. When the coordinator says the batch is complete they print
+    //! answering each job at once (decoded and its body developed, as a worker does). When the coordinator says the batch is complete they print
     //! one JSON line (lease latencies, heartbeats, seconds) and exit.
 
     use coevo_proto::v1::coordinator_client::CoordinatorClient;
@@ -250,8 +263,6 @@ pub mod fake_workers {
     use std::time::{Duration, Instant};
     use tonic::Request;
     use tonic::metadata::MetadataValue;
-
-    static CANNED: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
 
     #[derive(Default)]
     struct Tally {
@@ -431,18 +442,16 @@ pub mod fake_workers {
                 // One canned result for all (the coordinator checks a result, not that it
                 // belongs to the job): the fake workers stay light, so the two cores measure
                 // the coordinator.
-                let result = match CANNED.get() {
-                    Some(r) => r.clone(),
-                    None => {
-                        let job = coevo_proto::convert::decode_job(
-                            j.job_format,
-                            &j.job,
-                            &j.brain_rows,
-                            &j.brain,
-                        )?;
-                        CANNED.get_or_init(|| super::canned_result(&job)).clone()
-                    }
-                };
+                // Each job's own result, as a worker would compute it (its body developed
+                // to size the learned weights; no physics), so the coordinator's write-back
+                // and storage do a real result's work.
+                let job = coevo_proto::convert::decode_job(
+                    j.job_format,
+                    &j.job,
+                    &j.brain_rows,
+                    &j.brain,
+                )?;
+                let result = super::result_for(&job);
                 let (mut client, id, held) = (client.clone(), id.clone(), held.clone());
                 tokio::spawn(async move {
                     let request = ReportResultRequest {

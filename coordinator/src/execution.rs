@@ -270,7 +270,7 @@ pub fn open_experiment(
                 "with --resume the stored configuration is kept: --config may hold only a [dispatch] table".into(),
             ));
         }
-        let store = Store::open(db)?;
+        let mut store = Store::open(db)?;
         if let Some(mode) = journal {
             store.set_journal_mode(mode)?;
         }

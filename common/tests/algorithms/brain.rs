@@ -333,6 +333,11 @@ fn the_binary_form_round_trips_and_refuses_corruption() {
         "the borrowed form is the same bytes"
     );
     assert_eq!(bytes[..8], brain.get(0, 0).to_le_bytes());
+    #[cfg(target_endian = "little")]
+    assert!(
+        matches!(brain.le_bytes(), std::borrow::Cow::Borrowed(_)),
+        "no copy on a little-endian machine"
+    );
     assert_eq!(BrainGenotype::from_le_bytes(&bytes).unwrap(), brain);
     assert!(
         BrainGenotype::from_le_bytes(&bytes[1..])

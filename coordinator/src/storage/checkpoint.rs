@@ -3,16 +3,21 @@
 //! SQLite's default runs that checkpoint on the committing connection, inside the commit that
 //! crosses 1,000 pages: the driver thread, which stores every result, then also wrote every
 //! page a second time and waited for the syncs (a fifth of its time in a 1,000-worker
-//! `bench-dispatch`, and up to 80 ms per sync; moving them here alone raised that benchmark
-//! by 15 to 35%, README "Running on many machines"). A [`Checkpointer`] opens a
+//! `bench-dispatch`, and up to 80 ms per sync; moving them here alone raised that benchmark's
+//! mean by a third at 1,000 workers and by a few percent, within the noise, at 50; README
+//! "Running on many machines"). A [`Checkpointer`] opens a
 //! second connection and runs passive checkpoints on it, which never block the writer (nor
 //! readers such as `coevo status`); the writer keeps an automatic checkpoint only as a
 //! backstop, at [`BACKSTOP_PAGES`], for a checkpointer that falls far behind.
 //!
-//! The log restarts from its beginning once a checkpoint has copied all of it and the writer
-//! starts its next transaction, so its size stays bounded by what is written between two
-//! checkpoints. Nothing here changes what is stored or when a transaction is durable (a
-//! checkpoint only moves committed pages).
+//! SQLite restarts the log from its beginning only when the writer begins a transaction with
+//! all of the log copied. Under a steady stream of commits a background pass rarely ends in
+//! such a gap, so the log grows to the backstop; the writer's own checkpoint there finds
+//! nearly everything copied already, copies the rest, syncs, and the next transaction
+//! restarts the log. So the log stays under about [`BACKSTOP_PAGES`] (64 MiB), and
+//! `journal_size_limit` truncates the file to that after a restart (a long reader pinning an
+//! old snapshot can hold it larger meanwhile, as without this thread). Nothing here changes
+//! what is stored or when a transaction is durable (a checkpoint only moves committed pages).
 
 use super::StoreError;
 use rusqlite::Connection;
@@ -24,10 +29,12 @@ use std::time::Duration;
 /// How often the checkpointer looks at the log.
 pub const INTERVAL: Duration = Duration::from_millis(100);
 
-/// The writer's own automatic checkpoint, in pages (256 MiB at 16 KiB pages): reached only
-/// when the checkpointer cannot keep up, for instance while a long reader holds an old
-/// snapshot.
-pub const BACKSTOP_PAGES: u32 = 16_384;
+/// The writer's own automatic checkpoint, in pages (64 MiB at 16 KiB pages): where the log
+/// restarts (see above), and all of the checkpointing if the thread fell behind.
+pub const BACKSTOP_PAGES: u32 = 4_096;
+
+/// What the log file is truncated to when it restarts, in bytes.
+pub const JOURNAL_SIZE_LIMIT: i64 = 64 * 1024 * 1024;
 
 /// A running checkpoint thread; stopped (after one last checkpoint) and joined on drop.
 pub struct Checkpointer {
@@ -53,21 +60,38 @@ impl Checkpointer {
         writer
             .pragma_update(None, "wal_autocheckpoint", BACKSTOP_PAGES)
             .map_err(sqlite)?;
+        writer
+            .query_row(
+                &format!("PRAGMA journal_size_limit = {JOURNAL_SIZE_LIMIT}"),
+                [],
+                |_| Ok(()),
+            )
+            .map_err(sqlite)?;
         let (stop, stopped) = channel::<()>();
         let path_for_error: PathBuf = path.to_path_buf();
         let path = path_for_error.clone();
         let thread = std::thread::Builder::new()
             .name("coevo-checkpoint".into())
             .spawn(move || {
+                let mut failures = 0u64;
                 loop {
                     let last = !matches!(
                         stopped.recv_timeout(INTERVAL),
                         Err(RecvTimeoutError::Timeout)
                     );
-                    if let Err(e) = checkpoint(&conn) {
+                    match checkpoint(&conn) {
+                        Ok(()) => failures = 0,
                         // Not an error of the study: the pages stay in the log, and the
-                        // next checkpoint (or the writer's backstop) copies them.
-                        tracing::debug!(db = %path.display(), error = %e, "a background checkpoint failed");
+                        // next checkpoint (or the writer's backstop) copies them. Said once
+                        // per spell of failures (a full disk would fail every pass).
+                        Err(e) => {
+                            failures += 1;
+                            if failures == 1 {
+                                tracing::warn!(db = %path.display(), error = %e, "a background checkpoint of the database failed (the writer's own checkpoint takes over; a full or failing disk?)");
+                            } else {
+                                tracing::debug!(db = %path.display(), error = %e, failures, "a background checkpoint failed again");
+                            }
+                        }
                     }
                     if last {
                         return;
@@ -153,6 +177,11 @@ mod tests {
         store.checkpoint_in_background().unwrap();
         assert!(store.checkpoints_in_background());
         assert_eq!(wal_autocheckpoint(&store), BACKSTOP_PAGES);
+        let limit: i64 = store
+            .conn
+            .query_row("PRAGMA journal_size_limit", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(limit, JOURNAL_SIZE_LIMIT);
         store.insert_individuals(&rows[30..]).unwrap();
         // 60 brains of 49 KB are in the database file within a few checkpoint intervals,
         // with the writer's connection open and idle.
@@ -175,5 +204,20 @@ mod tests {
             Store::create_with(&dir.path().join("d.sqlite"), JournalMode::Delete).unwrap();
         store.checkpoint_in_background().unwrap();
         assert!(!store.checkpoints_in_background());
+        // A database moved out of WAL mode while its thread ran (`--resume --journal-mode
+        // delete`): the thread is stopped first, else SQLite could not switch.
+        let mut store = Store::create(&dir.path().join("w.sqlite")).unwrap();
+        store.checkpoint_in_background().unwrap();
+        assert!(store.checkpoints_in_background());
+        store.set_journal_mode(JournalMode::Delete).unwrap();
+        assert!(!store.checkpoints_in_background());
+        assert!(store.journal_mode().unwrap().eq_ignore_ascii_case("delete"));
+        store.set_journal_mode(JournalMode::Wal).unwrap();
+        store.checkpoint_in_background().unwrap();
+        store.set_journal_mode(JournalMode::Wal).unwrap();
+        assert!(
+            store.checkpoints_in_background(),
+            "started again in WAL mode"
+        );
     }
 }

@@ -213,8 +213,10 @@ impl Store {
     }
 
     /// Sets the journal mode (kept in the file: a later open uses it too) and checks that
-    /// SQLite took it.
-    pub fn set_journal_mode(&self, mode: JournalMode) -> Result<(), StoreError> {
+    /// SQLite took it. A running checkpoint thread is stopped first (its connection would keep
+    /// SQLite from leaving WAL mode) and started again if the mode is still WAL.
+    pub fn set_journal_mode(&mut self, mode: JournalMode) -> Result<(), StoreError> {
+        let background = self.checkpointer.take().is_some();
         let got: String = self
             .conn
             .query_row(&format!("PRAGMA journal_mode = {}", mode.name()), [], |r| {
@@ -227,6 +229,9 @@ impl Store {
                 asked: mode,
                 kept: got,
             });
+        }
+        if background {
+            self.checkpoint_in_background()?;
         }
         Ok(())
     }
@@ -245,6 +250,16 @@ impl Store {
         }
         self.checkpointer = Some(checkpoint::Checkpointer::start(&self.path, &self.conn)?);
         Ok(())
+    }
+
+    /// Copies the whole write-ahead log into the database file now (after stopping the
+    /// checkpoint thread, if it runs, which makes its last pass first): what a benchmark
+    /// waits for before it stops its clock. Nothing in rollback-journal mode.
+    pub fn checkpoint(&mut self) -> Result<(), StoreError> {
+        self.checkpointer = None;
+        self.conn
+            .query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))
+            .map_err(self.err())
     }
 
     /// Whether checkpoints run on their own thread.
@@ -302,7 +317,7 @@ impl Store {
             path: path.to_path_buf(),
             source,
         })?;
-        let store = Store {
+        let mut store = Store {
             checkpointer: None,
             conn,
             path: path.to_path_buf(),

@@ -320,12 +320,15 @@ fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
     let db = dir.path().join("faulty.sqlite");
     let port = free_port();
     // Drops, resets and delays on a fixed schedule, between the coordinator and both workers.
+    // The schedule is per chunk, so a faster machine (a shorter study, fewer chunks) meets
+    // fewer faults: at 4 + 4 per mille a 2.6-GHz machine's study once met none, so 10 + 10
+    // (there: 6 closes in a 12-s study, so none at all would be about a 1-in-400 event).
     let proxy = coevo_tests::fault_proxy::FaultProxy::start(
         format!("127.0.0.1:{port}").parse().unwrap(),
         coevo_tests::fault_proxy::FaultConfig {
             seed: 11,
-            drop_per_mille: 4,
-            reset_per_mille: 4,
+            drop_per_mille: 10,
+            reset_per_mille: 10,
             delay_per_mille: 30,
             max_delay_ms: 400,
             min_connection_ms: 300,
