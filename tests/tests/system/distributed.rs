@@ -321,14 +321,15 @@ fn a_smoke_study_through_a_faulty_network_gives_the_local_results() {
     let port = free_port();
     // Drops, resets and delays on a fixed schedule, between the coordinator and both workers.
     // The schedule is per chunk, so a faster machine (a shorter study, fewer chunks) meets
-    // fewer faults: at 4 + 4 per mille a 2.6-GHz machine's study once met none, so 10 + 10
-    // (there: 6 closes in a 12-s study, so none at all would be about a 1-in-400 event).
+    // fewer faults: at 4 + 4 per mille a 2.6-GHz machine's study once met none; at 10 + 10 it
+    // met 6 (about 300 chunks old enough to close, so none would be a 1-in-400 event); at
+    // 20 + 20, 1 in 200,000.
     let proxy = coevo_tests::fault_proxy::FaultProxy::start(
         format!("127.0.0.1:{port}").parse().unwrap(),
         coevo_tests::fault_proxy::FaultConfig {
             seed: 11,
-            drop_per_mille: 10,
-            reset_per_mille: 10,
+            drop_per_mille: 20,
+            reset_per_mille: 20,
             delay_per_mille: 30,
             max_delay_ms: 400,
             min_connection_ms: 300,
