@@ -362,6 +362,10 @@ pub struct BenchArgs {
     /// Skip timing the full learning job.
     #[arg(long)]
     pub no_learning_job: bool,
+    /// Skip the evolved set (bodies of a real study's final populations) and the projected
+    /// cost of a paper run.
+    #[arg(long)]
+    pub no_evolved: bool,
     /// Physics and task settings.
     #[command(flatten)]
     pub physics: PhysicsArgs,

@@ -272,6 +272,7 @@ fn run(cli: Cli) -> Result<()> {
                 robots: args.robots,
                 runs: args.runs,
                 learning_job: !args.no_learning_job,
+                evolved: !args.no_evolved,
                 config: args.physics.to_config(),
             })?;
             if args.json {
@@ -440,6 +441,37 @@ fn print_bench(r: &serde_json::Value) {
             l["simulations"],
             l["cpu_seconds"].as_f64().unwrap_or(f64::NAN),
             l["realtime_factor"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    let e = &r["evolved"];
+    if !e.is_null() {
+        let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        println!(
+            "evolved set ({} bodies of a study's final populations): median {:.0}x real time",
+            e["bodies"].as_array().map_or(0, Vec::len),
+            f(&e["realtime_factor_median"])
+        );
+        println!(
+            "{:>6} {:>6} {:>10} {:>14} {:>7}",
+            "hinges", "bodies", "realtime", "cpu s/episode", "share"
+        );
+        for h in e["per_hinges"].as_array().into_iter().flatten() {
+            println!(
+                "{:>6} {:>6} {:>9.0}x {:>14.3} {:>6.1}%",
+                h["hinges"],
+                h["bodies"],
+                f(&h["realtime_factor_median"]),
+                f(&h["cpu_seconds_per_paper_episode"]),
+                100.0 * f(&h["share_of_evaluations"])
+            );
+        }
+        let p = &r["paper_run"];
+        println!(
+            "projected paper run: {} robots x {} simulations x {} s = {:.1} CPU hours (one core)",
+            p["robots"],
+            p["simulations_per_robot"],
+            p["sim_seconds"],
+            f(&r["paper_run_core_hours"])
         );
     }
 }

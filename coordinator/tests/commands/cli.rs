@@ -320,6 +320,26 @@ fn bench_reports_the_speed_keys() {
     assert_eq!(out["bodies"].as_array().unwrap().len(), 2);
     assert_eq!(out["learning_job"]["simulations"], 10);
     assert!(out["realtime_factor_median"].as_f64().unwrap() > 0.0);
+    // The evolved set: every body timed, grouped by hinge count, and the projection.
+    let set = coevo_coordinator::bench::EvolvedSet::embedded().unwrap();
+    let evolved = &out["evolved"];
+    assert_eq!(
+        evolved["bodies"].as_array().unwrap().len(),
+        set.bodies.len()
+    );
+    let per: Vec<&serde_json::Value> = evolved["per_hinges"].as_array().unwrap().iter().collect();
+    let mut hinges: Vec<usize> = set.bodies.iter().map(|b| b.1).collect();
+    hinges.sort_unstable();
+    hinges.dedup();
+    assert_eq!(per.len(), hinges.len(), "{per:?}");
+    assert!(
+        per.iter()
+            .all(|h| h["realtime_factor_median"].as_f64().unwrap() > 0.0)
+    );
+    assert!(evolved["realtime_factor_median"].as_f64().unwrap() > 0.0);
+    assert_eq!(out["paper_run"]["robots"], 775);
+    assert_eq!(out["paper_run"]["simulations_per_robot"], 280);
+    assert!(out["paper_run_core_hours"].as_f64().unwrap() > 0.0);
     fails_with(
         &["bench", "--robots", "wheelbarrow"],
         "unknown robot `wheelbarrow`",

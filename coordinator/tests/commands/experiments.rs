@@ -218,6 +218,36 @@ fn a_smoke_study_completes_with_every_condition_and_its_control() {
         .map(|r| r[14..].join(","))
         .collect();
     assert!(frozen_bodies.len() <= 6);
+
+    // `tools/evolved_bodies.py` makes `coevo bench`'s evolved set from such a database: the
+    // hinge counts of every evaluated individual of the evolving runs (8 of 12 each), and
+    // bodies with hinges from their final populations that the bench reads back.
+    let out = Command::new("python3")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/evolved_bodies.py"))
+        .arg(&s)
+        .output()
+        .expect("python3");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let set = coevo_coordinator::bench::EvolvedSet::parse(&text).unwrap();
+    // Column 16 is `h`, the hinges (no robot of this study fails, so all of them count).
+    let mut hinges = std::collections::BTreeMap::new();
+    for r in rows.iter().filter(|r| r[3] == "evolving") {
+        *hinges
+            .entry(r[16].parse::<usize>().unwrap())
+            .or_insert(0u64) += 1;
+    }
+    assert_eq!(set.hinge_distribution, hinges);
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 8);
+    assert!(runs.iter().all(|r| r["final_generation"] == 2), "{runs:?}");
+    assert!(!set.bodies.is_empty());
+    assert!(set.bodies.iter().all(|b| (1..=9).contains(&b.1)));
 }
 
 #[test]
