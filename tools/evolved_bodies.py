@@ -18,6 +18,7 @@ takes each run's last completed generation).
 """
 import collections
 import json
+import pathlib
 import sqlite3
 import sys
 
@@ -27,7 +28,7 @@ PER_HINGES = 3
 def main():
     if len(sys.argv) != 2:
         sys.exit("usage: evolved_bodies.py STUDY.sqlite")
-    db = sqlite3.connect(f"file:{sys.argv[1]}?mode=ro", uri=True)
+    db = sqlite3.connect(pathlib.Path(sys.argv[1]).resolve().as_uri() + "?mode=ro", uri=True)
     science = db.execute("SELECT value FROM meta WHERE key = 'science_version'").fetchone()[0]
     runs = db.execute(
         "SELECT run_id, query, system, repetition, seed, config FROM runs WHERE body = 'evolving' ORDER BY run_id"
@@ -53,27 +54,29 @@ def main():
         ids = json.loads(population)
         for i in ids:
             row = db.execute(
-                "SELECT tree, measures FROM individuals WHERE run_id = ? AND id = ?", (run_id, i)
+                "SELECT tree, measures, generation FROM individuals WHERE run_id = ? AND id = ?",
+                (run_id, i),
             ).fetchone()
-            tree, measures = row
+            tree, measures, born = row
             canonical = json.dumps(json.loads(tree), sort_keys=True)
-            finals[canonical].append((run_id, i, generation, query, json.loads(measures)["h"]))
+            finals[canonical].append((run_id, i, born, generation, query, json.loads(measures)["h"]))
     by_hinges = collections.defaultdict(list)
     for tree, seen in finals.items():
-        run_id, i, generation, query, hinges = min(seen)
-        by_hinges[hinges].append((-len(seen), run_id, i, generation, query, tree))
+        run_id, i, born, final, query, hinges = min(seen)
+        by_hinges[hinges].append((-len(seen), run_id, i, born, final, query, tree))
     bodies = []
     for hinges in sorted(by_hinges):
         if hinges == 0:
             continue  # never simulated: nothing to time
-        for count, run_id, i, generation, query, tree in sorted(by_hinges[hinges])[:PER_HINGES]:
+        for count, run_id, i, born, final, query, tree in sorted(by_hinges[hinges])[:PER_HINGES]:
             bodies.append(
                 {
                     "name": f"evolved-{query}-h{hinges}-r{run_id}-i{i}",
                     "query": query,
                     "run": run_id,
                     "individual": i,
-                    "generation": generation,
+                    "generation": born,
+                    "final_generation": final,
                     "hinges": hinges,
                     "copies_in_final_populations": -count,
                     "tree": json.loads(tree),

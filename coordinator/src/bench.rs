@@ -180,7 +180,9 @@ fn time_body(
     }))
 }
 
-/// The evolved set timed, per hinge count, and the projected CPU hours of one `paper` run:
+/// The evolved set timed, per hinge count, and the projected CPU hours of one `paper` run
+/// (under the physics it was timed with: `paper_run.paper_settings` says whether those are the
+/// paper's):
 /// its robots (population + offspring x (generations - 1)) x its simulations per robot x its
 /// episode length, each simulated second costing 1 / (the median real-time factor of the set's
 /// bodies with that many hinges) CPU seconds, weighted by the study's hinge distribution (a
@@ -231,6 +233,17 @@ fn evolved(set: &EvolvedSet, config: &EvalConfig, runs: usize) -> Result<Value, 
             "simulations_per_robot": simulations,
             "sim_seconds": episode,
             "cpu_seconds_per_robot": cpu_per_robot,
+            // The settings the set was timed with: the projection is for a paper run under
+            // them (the bench's physics flags), at the speed of episodes of their length.
+            "timed_with": {
+                "physics_hz": config.physics.physics_hz,
+                "solver_iterations": config.physics.solver_iterations,
+                "pgs_iterations": config.physics.pgs_iterations,
+                "collision_shapes": config.physics.collision_shapes.name(),
+                "sim_seconds": config.task.sim_seconds,
+            },
+            "paper_settings": config.physics == paper.physics
+                && config.task.sim_seconds == paper.task.sim_seconds,
         },
         "paper_run_core_hours": robots as f64 * cpu_per_robot / 3600.0,
     }))

@@ -423,7 +423,7 @@ fn print_bench(r: &serde_json::Value) {
         println!(
             "{:<10} {:>4} {:>6} {:>10.4} {:>9.0}x {:>9.1} {:>10.4} {:>10.3} {:>8.3}",
             b["robot"].as_str().unwrap_or("?"),
-            b["hinges"],
+            b["hinges"].as_u64().unwrap_or(0),
             b["collision_shapes"].as_str().unwrap_or("?"),
             f(&b["cpu_seconds_median"]),
             f(&b["realtime_factor_median"]),
@@ -458,8 +458,8 @@ fn print_bench(r: &serde_json::Value) {
         for h in e["per_hinges"].as_array().into_iter().flatten() {
             println!(
                 "{:>6} {:>6} {:>9.0}x {:>14.3} {:>6.1}%",
-                h["hinges"],
-                h["bodies"],
+                h["hinges"].as_u64().unwrap_or(0),
+                h["bodies"].as_u64().unwrap_or(0),
                 f(&h["realtime_factor_median"]),
                 f(&h["cpu_seconds_per_paper_episode"]),
                 100.0 * f(&h["share_of_evaluations"])
@@ -473,6 +473,12 @@ fn print_bench(r: &serde_json::Value) {
             p["sim_seconds"],
             f(&r["paper_run_core_hours"])
         );
+        if p["paper_settings"] != serde_json::Value::Bool(true) {
+            println!(
+                "  (timed with this bench's settings, not the paper's: {})",
+                p["timed_with"]
+            );
+        }
     }
 }
 

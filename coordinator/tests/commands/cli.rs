@@ -337,9 +337,55 @@ fn bench_reports_the_speed_keys() {
             .all(|h| h["realtime_factor_median"].as_f64().unwrap() > 0.0)
     );
     assert!(evolved["realtime_factor_median"].as_f64().unwrap() > 0.0);
-    assert_eq!(out["paper_run"]["robots"], 775);
-    assert_eq!(out["paper_run"]["simulations_per_robot"], 280);
-    assert!(out["paper_run_core_hours"].as_f64().unwrap() > 0.0);
+    let paper = &out["paper_run"];
+    assert_eq!(paper["robots"], 775);
+    assert_eq!(paper["simulations_per_robot"], 280);
+    assert_eq!(
+        paper["sim_seconds"], 40.0,
+        "a paper episode, whatever the bench's"
+    );
+    assert_eq!(paper["timed_with"]["sim_seconds"], 2.0);
+    assert_eq!(
+        paper["paper_settings"], false,
+        "2-s episodes are not the paper's"
+    );
+    // The projection from the figures it reports: each hinge count at its median speed, over
+    // the set's hinge distribution.
+    let speeds: std::collections::BTreeMap<usize, f64> = per
+        .iter()
+        .map(|h| {
+            (
+                h["hinges"].as_u64().unwrap() as usize,
+                h["realtime_factor_median"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let cpu = coevo_coordinator::bench::cpu_seconds_per_robot(
+        &speeds,
+        &set.hinge_distribution,
+        280,
+        40.0,
+    )
+    .unwrap();
+    let hours = out["paper_run_core_hours"].as_f64().unwrap();
+    assert!(
+        (hours - 775.0 * cpu / 3600.0).abs() < 1e-9 * hours,
+        "{hours} vs {cpu}"
+    );
+    // Without the set.
+    let without = ok_json(&[
+        "bench",
+        "--json",
+        "--runs",
+        "1",
+        "--robots",
+        "plus10",
+        "--sim-seconds",
+        "2",
+        "--no-learning-job",
+        "--no-evolved",
+    ]);
+    assert!(without.get("evolved").is_none() && without.get("paper_run_core_hours").is_none());
     fails_with(
         &["bench", "--robots", "wheelbarrow"],
         "unknown robot `wheelbarrow`",
