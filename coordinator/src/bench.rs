@@ -49,7 +49,11 @@ impl EvolvedSet {
                 .as_str()
                 .ok_or_else(|| bad("a body without a name".into()))?;
             let tree = BodyTree::from_json(&b["tree"]).map_err(|e| bad(format!("{name}: {e}")))?;
-            let hinges = hinges_of(tree.root());
+            // Its hinges as the brain lays them out (a body that cannot be laid out is refused).
+            let hinges = coevo_common::genotype::brain::BrainLayout::of(&tree)
+                .map_err(|e| bad(format!("{name}: {e}")))?
+                .hinges()
+                .len();
             if b["hinges"].as_u64() != Some(hinges as u64) {
                 return Err(bad(format!(
                     "{name}: says {} hinges, its tree has {hinges}",
@@ -109,12 +113,6 @@ pub enum BenchError {
     /// The evolved set does not parse.
     #[error("the evolved set (data/evolved-bodies.json): {0}")]
     EvolvedSet(String),
-}
-
-/// The hinges of `m`'s subtree.
-fn hinges_of(m: &coevo_common::body::Module) -> usize {
-    usize::from(m.kind == coevo_common::body::ModuleType::Hinge)
-        + m.children.iter().map(|(_, c)| hinges_of(c)).sum::<usize>()
 }
 
 /// Times `tree` (named `name`) with fixed random CPG weights: `runs` simulations, their median

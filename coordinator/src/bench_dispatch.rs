@@ -249,8 +249,9 @@ pub mod fake_workers {
     //! The fake workers of `coevo bench-dispatch`, in their own process: N workers with S
     //! slots each, every one on its own connection, as the real worker does it (token,
     //! registration, heartbeats listing held jobs at the coordinator's interval, long polls),
-    //! answering each job at once (decoded and its body developed, as a worker does). When the coordinator says the batch is complete they print
-    //! one JSON line (lease latencies, heartbeats, seconds) and exit.
+    //! answering each job at once (decoded and its body developed, as a worker does). When
+    //! the coordinator says the batch is complete they print one JSON line (lease latencies,
+    //! heartbeats, seconds) and exit.
 
     use coevo_proto::v1::coordinator_client::CoordinatorClient;
     use coevo_proto::v1::{
@@ -439,9 +440,6 @@ pub mod fake_workers {
                 held.lock()
                     .unwrap_or_else(|p| p.into_inner())
                     .insert(j.job_id);
-                // One canned result for all (the coordinator checks a result, not that it
-                // belongs to the job): the fake workers stay light, so the two cores measure
-                // the coordinator.
                 // Each job's own result, as a worker would compute it (its body developed
                 // to size the learned weights; no physics), so the coordinator's write-back
                 // and storage do a real result's work.

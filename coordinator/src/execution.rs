@@ -278,9 +278,7 @@ pub fn open_experiment(
     } else {
         create_experiment(config, experiment_toml, db, journal, plan)?
     };
-    if store
-        .journal_mode()?
-        .eq_ignore_ascii_case(JournalMode::Wal.name())
+    if store.in_wal_mode()?
         && let Some(fs) = crate::storage::file_system::network_file_system(db)
     {
         tracing::warn!(

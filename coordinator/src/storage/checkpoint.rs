@@ -68,8 +68,7 @@ impl Checkpointer {
             )
             .map_err(sqlite)?;
         let (stop, stopped) = channel::<()>();
-        let path_for_error: PathBuf = path.to_path_buf();
-        let path = path_for_error.clone();
+        let db: PathBuf = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("coevo-checkpoint".into())
             .spawn(move || {
@@ -87,9 +86,9 @@ impl Checkpointer {
                         Err(e) => {
                             failures += 1;
                             if failures == 1 {
-                                tracing::warn!(db = %path.display(), error = %e, "a background checkpoint of the database failed (the writer's own checkpoint takes over; a full or failing disk?)");
+                                tracing::warn!(db = %db.display(), error = %e, "a background checkpoint of the database failed (the writer's own checkpoint takes over; a full or failing disk?)");
                             } else {
-                                tracing::debug!(db = %path.display(), error = %e, failures, "a background checkpoint failed again");
+                                tracing::debug!(db = %db.display(), error = %e, failures, "a background checkpoint failed again");
                             }
                         }
                     }
@@ -99,7 +98,7 @@ impl Checkpointer {
                 }
             })
             .map_err(|source| StoreError::Thread {
-                path: path_for_error.clone(),
+                path: path.to_path_buf(),
                 source,
             })?;
         Ok(Checkpointer {

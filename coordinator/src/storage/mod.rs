@@ -241,11 +241,7 @@ impl Store {
     /// nor waits for the syncs. Does nothing in rollback-journal mode, or when running
     /// already.
     pub fn checkpoint_in_background(&mut self) -> Result<(), StoreError> {
-        if self.checkpointer.is_some()
-            || !self
-                .journal_mode()?
-                .eq_ignore_ascii_case(JournalMode::Wal.name())
-        {
+        if self.checkpointer.is_some() || !self.in_wal_mode()? {
             return Ok(());
         }
         self.checkpointer = Some(checkpoint::Checkpointer::start(&self.path, &self.conn)?);
@@ -265,6 +261,13 @@ impl Store {
     /// Whether checkpoints run on their own thread.
     pub fn checkpoints_in_background(&self) -> bool {
         self.checkpointer.is_some()
+    }
+
+    /// Whether the database is in WAL mode.
+    pub fn in_wal_mode(&self) -> Result<bool, StoreError> {
+        Ok(self
+            .journal_mode()?
+            .eq_ignore_ascii_case(JournalMode::Wal.name()))
     }
 
     /// The journal mode in use.
