@@ -1,5 +1,8 @@
 //! Benchmarks of the science that runs outside the physics: developing a body from its
-//! genotype (both mechanisms), the measures, the tree-edit distance, and a CPG step.
+//! genotype (both mechanisms), the measures, the tree-edit distance, and a CPG step; and the
+//! cost of building a robot's rapier scene, which every one of a job's 280 simulations pays
+//! (issue 14: set against the episode's cost from `coevo bench`, it says whether building the
+//! scene once per job and resetting it could pay).
 //!
 //! Run with `cargo bench -p coevo-common`.
 
@@ -11,6 +14,8 @@ use coevo_common::genotype::brain::{BrainGenotype, BrainLayout};
 use coevo_common::genotype::cppn::{CppnMutationConfig, InnovationTracker};
 use coevo_common::measures::{measure, tree_edit_distance};
 use coevo_common::rng::from_u64;
+use coevo_common::scene::Scene;
+use coevo_common::simulate::Robot;
 use divan::{Bencher, black_box};
 
 fn main() {
@@ -91,4 +96,20 @@ fn cpg_rk4_step_8_hinges(bencher: Bencher) {
         cpg.outputs(&mut out);
         black_box(&out);
     });
+}
+
+/// Building the scene of the 10-module "+" (5 hinges) under the paper's physics.
+#[divan::bench(sample_count = 1000)]
+fn scene_build_plus10(bencher: Bencher) {
+    let tree = BodyTree::from_json_str(
+        r#"{"type":"core","children":{
+        "front":{"type":"hinge","children":{"attachment":{"type":"brick","children":{"front":{"type":"hinge"}}}}},
+        "right":{"type":"hinge","children":{"attachment":{"type":"brick"}}},
+        "back":{"type":"hinge","children":{"attachment":{"type":"brick"}}},
+        "left":{"type":"hinge","children":{"attachment":{"type":"brick"}}}}}"#,
+    )
+    .expect("a valid tree");
+    let config = coevo_common::config::EvalConfig::default();
+    let robot = Robot::new(&tree, &config).expect("the + lays out");
+    bencher.bench_local(|| Scene::new(black_box(&robot.layout), &config.physics));
 }

@@ -151,9 +151,10 @@ fn golden_job() {
     let r = evaluate(&small_job()).unwrap();
     let (pre, post, weights) = bits(&r);
     let digest = weights.iter().fold(0u64, |h, w| h.rotate_left(7) ^ w);
-    // Version 2 (a hinge in the core's column takes row 220) changes no 2-D body: this job's
-    // numbers are version 1's.
-    assert_eq!(SCIENCE_VERSION, 2);
+    // Version 3: rapier's multibody arithmetic in another order (vendor/rapier3d/PATCHES.md).
+    // (Version 2, a hinge in the core's column taking row 220, changed no 2-D body: this job's
+    // numbers were version 1's.)
+    assert_eq!(SCIENCE_VERSION, 3);
     assert_eq!(pre, GOLDEN_PRE, "pre-learning fitness {}", r.pre_fitness);
     assert_eq!(
         post, GOLDEN_POST,
@@ -163,8 +164,10 @@ fn golden_job() {
     assert_eq!(digest, GOLDEN_WEIGHTS);
 }
 
-const GOLDEN_PRE: u64 = 0xbf80eaec3243d16e;
-const GOLDEN_POST: u64 = 0x3f947f55806a690a;
+// Version 3: -0.008264555789504295 and 0.020017242480232407 (version 2: -0.008260579380000545
+// and 0.020016990626211352); the learned weights are the same candidate as version 2's.
+const GOLDEN_PRE: u64 = 0xbf80ed01e6a7b51c;
+const GOLDEN_POST: u64 = 0x3f947f66673c1be2;
 const GOLDEN_WEIGHTS: u64 = 0x3afd80f0e49e9957;
 
 #[test]
