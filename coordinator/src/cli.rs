@@ -91,6 +91,10 @@ pub enum Command {
         /// tools/mujoco_replay.py, which drives the --mjcf model in MuJoCo with them).
         #[arg(long)]
         targets: Option<PathBuf>,
+        /// Write a self-contained 3-D replay page here (three.js embedded, nothing loaded from
+        /// the network; OUT.html?t=SECONDS opens it paused at that time).
+        #[arg(long)]
+        html: Option<PathBuf>,
     },
     /// Write the study's report: report.html and report.md, every figure as SVG and PNG in
     /// figures/, every table as CSV in tables/ (efficacy, efficiency, learning delta,
@@ -341,6 +345,9 @@ pub struct EvalArgs {
     /// Write the 5 Hz samples (t, x, y, z, yaw) of the (learned) robot's run to this CSV.
     #[arg(long)]
     pub trajectory: Option<PathBuf>,
+    /// Write the (learned) robot's run as a self-contained 3-D replay page here.
+    #[arg(long)]
+    pub html: Option<PathBuf>,
     /// Physics and task settings.
     #[command(flatten)]
     pub physics: PhysicsArgs,

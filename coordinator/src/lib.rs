@@ -45,6 +45,7 @@ pub mod figure_style;
 pub mod json_output;
 pub mod progress;
 pub mod replay;
+pub mod replay_page;
 pub mod report;
 pub mod robot_eval;
 pub mod robots;

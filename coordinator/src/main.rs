@@ -65,6 +65,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed: args.seed,
                 learn: args.learn,
                 trajectory: args.trajectory,
+                html: args.html,
                 config: args.physics.to_config(),
             })?;
             if args.json {
@@ -195,6 +196,7 @@ fn run(cli: Cli) -> Result<()> {
             trajectory,
             mjcf,
             targets,
+            html,
         } => print_json(&coevo_coordinator::replay::run(
             &coevo_coordinator::replay::ReplayOptions {
                 db,
@@ -203,6 +205,7 @@ fn run(cli: Cli) -> Result<()> {
                 trajectory,
                 mjcf,
                 targets,
+                html,
             },
         )?),
         Command::BenchDispatch {

@@ -1,5 +1,6 @@
 //! `coevo replay`: re-simulates a stored individual with its learned brain, checks that the
-//! stored post-learning fitness is reproduced bit for bit, and writes its trajectory and MJCF.
+//! stored post-learning fitness is reproduced bit for bit, and writes its trajectory, MJCF,
+//! servo targets and 3-D replay page (`replay_page`).
 
 use crate::robot_eval::{EvalCommandError, write_trajectory};
 use crate::storage::{Store, StoreError};
@@ -50,6 +51,8 @@ pub struct ReplayOptions {
     pub mjcf: Option<PathBuf>,
     /// Write the servo targets of every control step here.
     pub targets: Option<PathBuf>,
+    /// Write the 3-D replay page here.
+    pub html: Option<PathBuf>,
 }
 
 /// Replays an individual; returns the report.
@@ -140,6 +143,17 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
     if !ind.result.invalid && ind.error.is_none() && replayed.to_bits() != stored.to_bits() {
         return Err(ReplayError::Mismatch { stored, replayed });
     }
+    let mut page_bytes = None;
+    if let Some(path) = &options.html {
+        let title = page_title(options.run, options.individual, ind.generation, stored);
+        page_bytes = Some(write_page(
+            path,
+            tree,
+            &ind.result.learned_weights,
+            &config,
+            &title,
+        )?);
+    }
     Ok(json!({
         "run": options.run,
         "individual": options.individual,
@@ -150,5 +164,29 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         "final_position": last,
         "displacement": displacement,
         "hinges": hinges,
+        "html_bytes": page_bytes,
     }))
+}
+
+/// The heading of a stored individual's replay page.
+pub fn page_title(run: i64, individual: u64, generation: u32, fitness: f64) -> String {
+    format!("Run {run}, individual {individual} (generation {generation}), fitness {fitness:.3} m")
+}
+
+/// Records `tree` driven by `weights` and writes its replay page to `path`; returns the
+/// page's size in bytes.
+pub fn write_page(
+    path: &std::path::Path,
+    tree: &coevo_common::body::BodyTree,
+    weights: &[f64],
+    config: &coevo_common::config::EvalConfig,
+    title: &str,
+) -> Result<usize, EvalCommandError> {
+    let (recording, _) = crate::replay_page::record(tree, weights, config, title)?;
+    let page = crate::replay_page::html(&recording);
+    std::fs::write(path, &page).map_err(|source| EvalCommandError::Write {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(page.len())
 }

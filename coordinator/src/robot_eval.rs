@@ -50,6 +50,8 @@ pub struct EvalOptions {
     pub learn: bool,
     /// Write the 5 Hz samples here.
     pub trajectory: Option<PathBuf>,
+    /// Write the 3-D replay page here.
+    pub html: Option<PathBuf>,
     /// The evaluation parameters.
     pub config: EvalConfig,
 }
@@ -149,6 +151,19 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     if let Some(path) = &options.trajectory {
         write_trajectory(path, &episode)?;
     }
+    let html_bytes = match &options.html {
+        Some(path) => {
+            let title = format!(
+                "{}, {} brain, fitness {fitness:.3} m",
+                options.tree.display(),
+                if learned { "learned" } else { "random" }
+            );
+            Some(crate::replay::write_page(
+                path, &tree, &weights, &config, &title,
+            )?)
+        }
+        None => None,
+    };
     let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
     Ok(json!({
         "fitness": fitness,
@@ -162,5 +177,6 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         "cpu_seconds": cpu_seconds,
         "hinges": robot.hinges(),
         "weights": weights,
+        "html_bytes": html_bytes,
     }))
 }

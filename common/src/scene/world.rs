@@ -242,6 +242,28 @@ impl Scene {
         f64::from(f.y).atan2(f64::from(f.x))
     }
 
+    /// Every link's pose in the world, in the layout's link order: position (m) and
+    /// orientation as a unit quaternion `[x, y, z, w]` (what a replay draws).
+    pub fn link_poses(&self) -> Vec<([f64; 3], [f64; 4])> {
+        self.links
+            .iter()
+            .map(|&h| {
+                let b = &self.world.bodies[h];
+                let t = b.translation();
+                let q = b.rotation();
+                (
+                    [f64::from(t.x), f64::from(t.y), f64::from(t.z)],
+                    [
+                        f64::from(q.x),
+                        f64::from(q.y),
+                        f64::from(q.z),
+                        f64::from(q.w),
+                    ],
+                )
+            })
+            .collect()
+    }
+
     /// True while every link's pose and velocity are finite.
     pub fn is_finite(&self) -> bool {
         self.links.iter().all(|&h| {

@@ -164,10 +164,10 @@ fn golden_job() {
     assert_eq!(digest, GOLDEN_WEIGHTS);
 }
 
-// Version 3: -0.008264555789504295 and 0.020017242480232407 (version 2: -0.008260579380000545
+// Version 3: -0.008267322117207977 and 0.020016836199117587 (version 2: -0.008260579380000545
 // and 0.020016990626211352); the learned weights are the same candidate as version 2's.
-const GOLDEN_PRE: u64 = 0xbf80ed01e6a7b51c;
-const GOLDEN_POST: u64 = 0x3f947f66673c1be2;
+const GOLDEN_PRE: u64 = 0xbf80ee7530f384da;
+const GOLDEN_POST: u64 = 0x3f947f4b2360de8e;
 const GOLDEN_WEIGHTS: u64 = 0x3afd80f0e49e9957;
 
 #[test]

@@ -679,9 +679,36 @@ pub struct BestRobots<'a> {
     pub robots: &'a [BestRobot],
 }
 
+/// The size of a best-robots figure (px).
+const BEST_SIZE: (u32, u32) = (1200, 580);
+/// Its margins around the grid of drawings: top, bottom, left, right (px).
+const BEST_MARGIN: (u32, u32, u32, u32) = (34, 46, 4, 4);
+/// Its grid of drawings: rows, columns.
+const BEST_GRID: (usize, usize) = (2, 5);
+
+/// Where the drawing of the `k`-th best robot (0 the best) lies in a best-robots figure, as
+/// fractions of its width and height: left, top, width, height (the report links each
+/// drawing to the robot's replay page there). None past the grid.
+pub fn best_robot_cell(k: usize) -> Option<[f64; 4]> {
+    let (rows, cols) = BEST_GRID;
+    if k >= rows * cols {
+        return None;
+    }
+    let (w, h) = (f64::from(BEST_SIZE.0), f64::from(BEST_SIZE.1));
+    let (top, bottom, left, right) = BEST_MARGIN;
+    let cell_w = (w - f64::from(left + right)) / cols as f64;
+    let cell_h = (h - f64::from(top + bottom)) / rows as f64;
+    Some([
+        (f64::from(left) + (k % cols) as f64 * cell_w) / w,
+        (f64::from(top) + (k / cols) as f64 * cell_h) / h,
+        cell_w / w,
+        cell_h / h,
+    ])
+}
+
 impl Figure for BestRobots<'_> {
     fn size(&self) -> (u32, u32) {
-        (1200, 580)
+        BEST_SIZE
     }
 
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), FigureError> {
@@ -697,7 +724,8 @@ impl Figure for BestRobots<'_> {
             font(17.0).pos(Pos::new(HPos::Center, VPos::Top)),
         ))
         .map_err(err)?;
-        let body = area.margin(34, 46, 4, 4);
+        let (top, bottom, left, right) = BEST_MARGIN;
+        let body = area.margin(top, bottom, left, right);
         if self.robots.is_empty() {
             let (bw, bh) = body.dim_in_pixel();
             body.draw(&Text::new(
@@ -707,7 +735,7 @@ impl Figure for BestRobots<'_> {
             ))
             .map_err(err)?;
         } else {
-            let cells = body.split_evenly((2, 5));
+            let cells = body.split_evenly(BEST_GRID);
             for (k, (robot, cell)) in self.robots.iter().zip(cells.iter()).enumerate() {
                 let caption = format!(
                     "#{} {:.3} m (run {}, id {})",

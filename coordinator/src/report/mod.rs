@@ -37,6 +37,16 @@ pub enum ReportError {
     /// The database has no runs.
     #[error("{0} holds no runs: run `coevo study` (or `coevo run`) first")]
     Empty(PathBuf),
+    /// A best robot's replay page could not be made.
+    #[error("the replay page of run {run}, individual {id}: {source}")]
+    Replay {
+        /// The run.
+        run: i64,
+        /// The individual.
+        id: u64,
+        /// Why.
+        source: crate::robot_eval::EvalCommandError,
+    },
     /// A robot of the Fidelity section could not be simulated again.
     #[error("the Fidelity section: {0}")]
     Fidelity(#[from] crate::fidelity::FidelityError),
@@ -77,6 +87,9 @@ struct FigureEntry {
     name: String,
     title: String,
     caption: String,
+    /// For a best-robots figure, each drawing's replay page: (the drawing's place in the
+    /// figure, the page under `replays/`, its label).
+    replays: Vec<([f64; 4], String, String)>,
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
@@ -102,8 +115,59 @@ fn figure(
         name: name.into(),
         title: title.into(),
         caption: caption.into(),
+        replays: Vec::new(),
     });
     Ok(())
+}
+
+/// Writes the 3-D replay page of each of `best` (a condition's best robots, best first) into
+/// `dir` as `best_<condition>-<rank>.html`, each robot simulated again with its learned brain
+/// under its run's settings; returns, for each drawn robot, its drawing's place in the
+/// best-robots figure, its page (relative to the report) and its label.
+fn replay_pages(
+    store: &Store,
+    runs: &[RunSeries],
+    c: Condition,
+    best: &[analysis::BestRobot],
+    dir: &Path,
+) -> Result<Vec<([f64; 4], String, String)>, ReportError> {
+    let mut out = Vec::new();
+    for (k, b) in best.iter().enumerate() {
+        let Some(cell) = figures::best_robot_cell(k) else {
+            break;
+        };
+        let Some(series) = runs.iter().find(|r| r.record.run_id == b.run) else {
+            continue;
+        };
+        let Some(ind) = store.individuals(b.run, &[b.row.id])?.into_iter().next() else {
+            continue;
+        };
+        let name = format!("best_{}-{}.html", c.slug(), k + 1);
+        let title = format!(
+            "{}, best #{}: {}",
+            c.label(),
+            k + 1,
+            crate::replay::page_title(b.run, b.row.id, ind.generation, ind.result.post_fitness)
+        );
+        crate::replay::write_page(
+            &dir.join(&name),
+            &ind.result.tree,
+            &ind.result.learned_weights,
+            &series.record.config.eval(),
+            &title,
+        )
+        .map_err(|source| ReportError::Replay {
+            run: b.run,
+            id: b.row.id,
+            source,
+        })?;
+        out.push((
+            cell,
+            format!("replays/{name}"),
+            format!("#{} (run {}, id {})", k + 1, b.run, b.row.id),
+        ));
+    }
+    Ok(out)
 }
 
 /// What the study lacks, in sentences.
@@ -304,8 +368,11 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
             &figures::fidelity(&checks),
         )?;
     }
+    let replays_dir = out.join("replays");
+    std::fs::create_dir_all(&replays_dir).map_err(io(&replays_dir))?;
     for c in Condition::ALL {
         let best = analysis::best_robots(&runs, c, options.best);
+        let replays = replay_pages(store, &runs, c, &best, &replays_dir)?;
         figure(
             d,
             &mut entries,
@@ -322,6 +389,9 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
                 robots: &best,
             },
         )?;
+        if let Some(entry) = entries.last_mut() {
+            entry.replays = replays;
+        }
     }
 
     let missing = missing(&runs);
@@ -460,6 +530,9 @@ fn page_html(
          th, td {{ border: 1px solid #ccc; padding: 0.25em 0.6em; }}\n\
          th {{ background: #f3f3f3; }} td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}\n\
          figure {{ margin: 1em 0 2em; }} figure img {{ max-width: 100%; border: 1px solid #eee; }}\n\
+         .replays {{ position: relative; display: inline-block; max-width: 100%; }} \
+         .replays img {{ display: block; }} a.replay {{ position: absolute; }} \
+         a.replay:hover {{ outline: 2px solid #e45756; }}\n\
          figcaption {{ max-width: 1000px; }} .missing {{ background: #fff4e0; padding: 0.5em 1em; }}\n\
          </style>\n</head>\n<body>\n<h1>{t}</h1>\n",
         t = escape(title)
@@ -489,15 +562,50 @@ fn page_html(
         let _ = writeln!(h, "<h2>{}</h2>\n<p>{}</p>", escape(heading), escape(text));
         for name in fs {
             if let Some(f) = figures.iter().find(|f| f.name == *name) {
-                let _ = writeln!(
-                    h,
-                    "<figure id=\"figure-{n}\"><a href=\"figures/{n}.svg\"><img src=\"figures/{n}.png\" \
-                     alt=\"{t}\"></a><figcaption><b>{t}.</b> {c} (<a href=\"figures/{n}.svg\">SVG</a>)\
-                     </figcaption></figure>",
-                    n = f.name,
-                    t = escape(&f.title),
-                    c = escape(&f.caption)
-                );
+                if f.replays.is_empty() {
+                    let _ = writeln!(
+                        h,
+                        "<figure id=\"figure-{n}\"><a href=\"figures/{n}.svg\"><img src=\"figures/{n}.png\" \
+                         alt=\"{t}\"></a><figcaption><b>{t}.</b> {c} (<a href=\"figures/{n}.svg\">SVG</a>)\
+                         </figcaption></figure>",
+                        n = f.name,
+                        t = escape(&f.title),
+                        c = escape(&f.caption)
+                    );
+                } else {
+                    // Each drawing links to its robot's 3-D replay page.
+                    let _ = write!(
+                        h,
+                        "<figure id=\"figure-{n}\"><div class=\"replays\"><img src=\"figures/{n}.png\" \
+                         alt=\"{t}\">",
+                        n = f.name,
+                        t = escape(&f.title),
+                    );
+                    for ([x, y, w, hh], href, label) in &f.replays {
+                        let _ = write!(
+                            h,
+                            "<a class=\"replay\" href=\"{href}\" title=\"3-D replay of {l}\" \
+                             style=\"left:{:.3}%;top:{:.3}%;width:{:.3}%;height:{:.3}%\"></a>",
+                            x * 100.0,
+                            y * 100.0,
+                            w * 100.0,
+                            hh * 100.0,
+                            l = escape(label)
+                        );
+                    }
+                    let _ = write!(
+                        h,
+                        "</div><figcaption><b>{t}.</b> {c} (<a href=\"figures/{n}.svg\">SVG</a>) \
+                         Each drawing opens the robot's 3-D replay:",
+                        n = f.name,
+                        t = escape(&f.title),
+                        c = escape(&f.caption)
+                    );
+                    for (_, href, label) in &f.replays {
+                        let _ = write!(h, " <a href=\"{href}\">{}</a>", escape(label));
+                    }
+                    let _ = writeln!(h, "</figcaption></figure>");
+                }
             }
         }
         for name in ts {
@@ -554,6 +662,14 @@ fn page_markdown(
                     t = f.title,
                     c = f.caption
                 );
+                if !f.replays.is_empty() {
+                    let links: Vec<String> = f
+                        .replays
+                        .iter()
+                        .map(|(_, href, label)| format!("[{label}]({href})"))
+                        .collect();
+                    let _ = writeln!(m, "3-D replays: {}.\n", links.join(", "));
+                }
             }
         }
         for name in ts {

@@ -162,6 +162,33 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
     let md = read(&out.join("report.md"));
     assert!(md.contains("## Efficacy") && md.contains("figures/fitness.png"));
 
+    // Every drawing of a best-robots figure links to its robot's replay page, which exists,
+    // embeds three.js and draws that robot.
+    let mut replays = 0;
+    for slug in [
+        "bfs-lamarckian",
+        "bfs-darwinian",
+        "random-lamarckian",
+        "random-darwinian",
+    ] {
+        for rank in 1..=3 {
+            let href = format!("replays/best_{slug}-{rank}.html");
+            assert!(
+                html.contains(&format!("<a class=\"replay\" href=\"{href}\"")),
+                "report.html does not link {href}"
+            );
+            assert!(
+                md.contains(&format!("]({href})")),
+                "report.md does not link {href}"
+            );
+            let page = read(&out.join(&href));
+            assert!(page.contains("var REVISION=\"111\"") && page.contains("replay-data"));
+            assert!(page.contains(&format!("best #{rank}:")), "{href}");
+            replays += 1;
+        }
+    }
+    assert_eq!(replays, 12);
+
     // Figures: PNG and SVG of each, non-trivial.
     let mut pngs = 0;
     for entry in std::fs::read_dir(out.join("figures")).unwrap() {

@@ -548,19 +548,25 @@ fn a_second_signal_stops_the_coordinator_at_once_and_resume_is_identical() {
     // window wide) has nothing to drain and ends the run at once: then the run is resumed
     // and the signals tried again.
     for attempt in 1.. {
+        // The log is appended across attempts: only what this attempt wrote counts.
+        let seen = log_of(run.dir.path(), "coordinator").len();
+        let since = |log: String| log.get(seen..).unwrap_or_default().to_string();
         signal(&a, "-STOP");
         terminate(&run.coordinator);
         let (dir, coordinator) = (run.dir.path(), &mut run.coordinator);
         assert!(
-            wait_until(Duration::from_secs(20), || log_of(dir, "coordinator")
-                .contains("stopping: no new jobs")
+            wait_until(Duration::from_secs(20), || since(log_of(
+                dir,
+                "coordinator"
+            ))
+            .contains("stopping: no new jobs")
                 || coordinator.try_wait().ok().flatten().is_some()),
             "the first signal started no drain and did not end the run"
         );
         // A drain with jobs in flight (the line names how many) goes on until their leases
         // expire; one with none ends the run at once, like a signal between generations.
         let log = log_of(dir, "coordinator");
-        let draining = log
+        let draining = since(log.clone())
             .lines()
             .find(|l| l.contains("stopping: no new jobs"))
             .is_some_and(|l| !l.contains("running=0"));

@@ -1,8 +1,9 @@
 //! The whole system as real processes: coordinators and workers on loopback, the protocol
-//! spoken by a raw client, the SLURM scripts, MuJoCo loading the exported models, and the
-//! deployment files against the binaries. One test binary, so that libtest runs all of them on
+//! spoken by a raw client, the SLURM scripts, MuJoCo loading the exported models, a replay page
+//! in headless Chromium, and the deployment files against the binaries. One test binary, so that libtest runs all of them on
 //! every core at once instead of one binary after another: each module is one part.
 
+mod browser;
 mod deploy;
 mod distributed;
 mod mujoco;

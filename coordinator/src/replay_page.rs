@@ -1,0 +1,220 @@
+//! The 3-D replay page of a robot (`coevo replay --html`, the report's `replays/`): the robot
+//! simulated again with its brain, the pose of every link recorded at 15 Hz (three times the
+//! control rate of the paper's settings), written into one self-contained HTML page that draws
+//! it with three.js (embedded: `assets/three/`, see its README) over a gridded ground with the
+//! task's targets and the path of the core, with play and pause, a time slider, playback speed,
+//! the simulated time, and a camera that orbits, zooms and can follow the robot. The page
+//! loads nothing from the network; `PAGE.html?t=SECONDS` opens it paused at that time.
+
+use crate::body_drawing::module_colour;
+use crate::robot_eval::EvalCommandError;
+use coevo_common::body::{BodyTree, ModuleType};
+use coevo_common::config::EvalConfig;
+use coevo_common::scene::Scene;
+use coevo_common::scene::layout::PartKind;
+use coevo_common::simulate::{Episode, Probe, Robot, simulate_with};
+use serde::Serialize;
+
+/// three.js r111 (Debian's build), embedded so a page needs nothing else.
+const THREE_JS: &str = include_str!("../assets/three/three.min.js");
+/// three.js's orbit camera control of the same release.
+const ORBIT_CONTROLS_JS: &str = include_str!("../assets/three/OrbitControls.js");
+/// The page's own script and markup.
+const PAGE_TEMPLATE: &str = include_str!("replay_page.html");
+
+/// The pose rate of a recording (Hz), at most: every `physics_hz / 15` (rounded up) steps.
+pub const FRAME_HZ: u32 = 15;
+
+/// One box of a link, in the link's frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct LinkBox {
+    /// Its link (layout order).
+    pub link: usize,
+    /// Its centre in the link frame (m).
+    pub center: [f64; 3],
+    /// Its axes in the link frame: the columns of its rotation.
+    pub axes: [[f64; 3]; 3],
+    /// Its full size along its axes (m).
+    pub size: [f64; 3],
+    /// Its fill, `#rrggbb`: the colours of `coevo body draw`.
+    pub colour: String,
+}
+
+/// A robot's recorded motion and its scene.
+#[derive(Debug, Clone, Serialize)]
+pub struct Recording {
+    /// The page's heading.
+    pub title: String,
+    /// Simulated seconds between two frames.
+    pub frame_dt: f64,
+    /// The episode's length (s).
+    pub sim_seconds: f64,
+    /// The links.
+    pub links: usize,
+    /// The boxes.
+    pub boxes: Vec<LinkBox>,
+    /// Per frame, per link: x, y, z in 0.1 mm and the quaternion x, y, z, w in 1/10000.
+    pub frames: Vec<Vec<i32>>,
+    /// The task's targets (x, y in m) and the distance that reaches one.
+    pub targets: Vec<[f64; 2]>,
+    /// The reach radius (m).
+    pub reach_radius: f64,
+    /// The fitness of this episode.
+    pub fitness: f64,
+}
+
+fn hex(kind: ModuleType) -> String {
+    let c = module_colour(kind);
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn frame(poses: &[([f64; 3], [f64; 4])]) -> Vec<i32> {
+    let mut out = Vec::with_capacity(poses.len() * 7);
+    for (p, q) in poses {
+        out.extend(p.iter().map(|x| (x * 1.0e4).round() as i32));
+        out.extend(q.iter().map(|x| (x * 1.0e4).round() as i32));
+    }
+    out
+}
+
+/// Simulates `tree` driven by `weights` (its brain layout's order) under `config`, recording
+/// every link's pose; returns the recording and the episode (whose fitness the caller can
+/// check against a stored one). A body without hinges is simulated standing still.
+pub fn record(
+    tree: &BodyTree,
+    weights: &[f64],
+    config: &EvalConfig,
+    title: &str,
+) -> Result<(Recording, Episode), EvalCommandError> {
+    let robot = Robot::new(tree, config)?;
+    let physics_hz = config.physics.physics_hz;
+    let every = u64::from(physics_hz.div_ceil(FRAME_HZ));
+    let mut frames = vec![frame(
+        &Scene::new(&robot.layout, &config.physics).link_poses(),
+    )];
+    let weights = if robot.hinges() == 0 {
+        &[][..]
+    } else {
+        weights
+    };
+    let episode = simulate_with(&robot, weights, config, Probe::default(), |step, scene| {
+        if (step + 1) % every == 0 {
+            frames.push(frame(&scene.link_poses()));
+        }
+    });
+    let mut boxes = Vec::new();
+    for (l, link) in robot.layout.links.iter().enumerate() {
+        let r = link.rotation;
+        for part in &link.parts {
+            let d = [
+                part.center[0] - link.origin[0],
+                part.center[1] - link.origin[1],
+                part.center[2] - link.origin[2],
+            ];
+            let local = |v: [f64; 3]| [dot(r[0], v), dot(r[1], v), dot(r[2], v)];
+            let kind = match part.kind {
+                PartKind::Core => ModuleType::Core,
+                PartKind::Brick => ModuleType::Brick,
+                PartKind::HingeFrame | PartKind::Servo1 | PartKind::Servo2 => ModuleType::Hinge,
+            };
+            boxes.push(LinkBox {
+                link: l,
+                center: local(d),
+                axes: [
+                    local(part.rotation[0]),
+                    local(part.rotation[1]),
+                    local(part.rotation[2]),
+                ],
+                size: part.half_extents.map(|h| 2.0 * h),
+                colour: hex(kind),
+            });
+        }
+    }
+    let recording = Recording {
+        title: title.to_string(),
+        frame_dt: every as f64 / f64::from(physics_hz),
+        sim_seconds: (frames.len() - 1) as f64 * every as f64 / f64::from(physics_hz),
+        links: robot.layout.links.len(),
+        boxes,
+        frames,
+        targets: config.task.targets.clone(),
+        reach_radius: config.task.reach_radius,
+        fitness: if robot.hinges() == 0 {
+            0.0
+        } else {
+            episode.fitness
+        },
+    };
+    Ok((recording, episode))
+}
+
+/// Escapes text for HTML.
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The self-contained page of `recording`.
+pub fn html(recording: &Recording) -> String {
+    // JSON inside a <script> element: "</" must not appear in it (it would end the element).
+    let data = serde_json::to_string(recording)
+        .expect("a recording is plain data")
+        .replace("</", "<\\/");
+    PAGE_TEMPLATE
+        .replace("{{TITLE}}", &escape(&recording.title))
+        .replace("{{THREE_JS}}", THREE_JS)
+        .replace("{{ORBIT_CONTROLS_JS}}", ORBIT_CONTROLS_JS)
+        .replace("{{DATA}}", &data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plus() -> BodyTree {
+        BodyTree::from_json_str(crate::robots::PLUS_10).unwrap()
+    }
+
+    #[test]
+    fn a_recording_has_every_link_at_every_frame_and_the_page_embeds_it_and_three_js() {
+        let mut config = EvalConfig::default();
+        config.task.sim_seconds = 2.0;
+        let robot = Robot::new(&plus(), &config).unwrap();
+        let weights = robot.brain.extract(&crate::robots::random_brain(1));
+        let (rec, episode) = record(&plus(), &weights, &config, "a </script> robot").unwrap();
+        assert_eq!(rec.links, 6);
+        // 2 s at 45 Hz, a frame every 3 steps, and the initial one.
+        assert_eq!(rec.frames.len(), 31);
+        assert!(rec.frames.iter().all(|f| f.len() == rec.links * 7));
+        assert!((rec.frame_dt - 1.0 / 15.0).abs() < 1e-12);
+        assert!((rec.sim_seconds - 2.0).abs() < 1e-9);
+        // The core ends where the episode's last sample says.
+        let last = rec.frames.last().unwrap();
+        let end = episode.samples.last().unwrap().position;
+        for k in 0..3 {
+            assert!((f64::from(last[k]) / 1.0e4 - end[k]).abs() < 1e-4);
+        }
+        // Core, 4 bricks and 5 hinges of three boxes: 1 + 4 + 15 boxes.
+        assert_eq!(rec.boxes.len(), 20);
+        let page = html(&rec);
+        assert!(page.contains("var REVISION=\"111\""));
+        assert!(page.contains("THREE.OrbitControls"));
+        assert!(page.contains("<title>a &lt;/script&gt; robot</title>"));
+        for placeholder in [
+            "{{TITLE}}",
+            "{{THREE_JS}}",
+            "{{ORBIT_CONTROLS_JS}}",
+            "{{DATA}}",
+        ] {
+            assert!(!page.contains(placeholder), "{placeholder} left");
+        }
+        // The data cannot end its script element early.
+        assert!(page.contains("a <\\/script> robot"));
+    }
+}
