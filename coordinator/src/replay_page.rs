@@ -1,6 +1,7 @@
 //! The 3-D replay page of a robot (`coevo replay --html`, the report's `replays/`): the robot
-//! simulated again with its brain, the pose of every link recorded at 15 Hz (three times the
-//! control rate of the paper's settings), written into one self-contained HTML page that draws
+//! simulated again with its brain, the pose of every link recorded at 15 Hz or more and never
+//! below the control rate (15 Hz is three times the control rate of the paper's settings),
+//! written into one self-contained HTML page that draws
 //! it with three.js (embedded: `assets/three/`, see its README) over a gridded ground with the
 //! task's targets and the path of the core, with play and pause, a time slider, playback speed,
 //! the simulated time, and a camera that orbits, zooms and can follow the robot. The page
@@ -22,8 +23,23 @@ const ORBIT_CONTROLS_JS: &str = include_str!("../assets/three/OrbitControls.js")
 /// The page's own script and markup.
 const PAGE_TEMPLATE: &str = include_str!("replay_page.html");
 
-/// The pose rate of a recording (Hz), at most: every `physics_hz / 15` (rounded up) steps.
+/// The least pose rate of a recording (Hz).
 pub const FRAME_HZ: u32 = 15;
+
+/// Physics steps between two recorded poses: the largest divisor of both the control period
+/// and the episode's steps (so frames fall on the control steps' grid and the last one on the
+/// episode's end) that still gives [`FRAME_HZ`] frames a second, 1 at worst.
+pub fn steps_per_frame(physics_hz: u32, control_hz: u32, steps: u64) -> u64 {
+    fn gcd(a: u64, b: u64) -> u64 {
+        if b == 0 { a } else { gcd(b, a % b) }
+    }
+    let control_every = u64::from(physics_hz / control_hz.max(1)).max(1);
+    let grid = gcd(control_every, steps.max(1));
+    (1..=grid)
+        .rev()
+        .find(|d| grid % d == 0 && u64::from(physics_hz) / d >= u64::from(FRAME_HZ))
+        .unwrap_or(1)
+}
 
 /// One box of a link, in the link's frame.
 #[derive(Debug, Clone, Serialize)]
@@ -47,7 +63,7 @@ pub struct Recording {
     pub title: String,
     /// Simulated seconds between two frames.
     pub frame_dt: f64,
-    /// The episode's length (s).
+    /// The recorded length (s): the episode's, unless its state stopped being finite.
     pub sim_seconds: f64,
     /// The links.
     pub links: usize,
@@ -92,7 +108,7 @@ pub fn record(
 ) -> Result<(Recording, Episode), EvalCommandError> {
     let robot = Robot::new(tree, config)?;
     let physics_hz = config.physics.physics_hz;
-    let every = u64::from(physics_hz.div_ceil(FRAME_HZ));
+    let every = steps_per_frame(physics_hz, config.control.control_hz, config.steps());
     let mut frames = vec![frame(
         &Scene::new(&robot.layout, &config.physics).link_poses(),
     )];
@@ -101,9 +117,17 @@ pub fn record(
     } else {
         weights
     };
+    // A state that stops being finite ends the recording (the episode is then invalid).
+    let mut finite = true;
     let episode = simulate_with(&robot, weights, config, Probe::default(), |step, scene| {
-        if (step + 1) % every == 0 {
-            frames.push(frame(&scene.link_poses()));
+        if finite && (step + 1) % every == 0 {
+            let poses = scene.link_poses();
+            finite = poses
+                .iter()
+                .all(|(p, q)| p.iter().chain(q.iter()).all(|x| x.is_finite()));
+            if finite {
+                frames.push(frame(&poses));
+            }
         }
     });
     let mut boxes = Vec::new();
@@ -162,10 +186,11 @@ fn escape(s: &str) -> String {
 
 /// The self-contained page of `recording`.
 pub fn html(recording: &Recording) -> String {
-    // JSON inside a <script> element: "</" must not appear in it (it would end the element).
+    // JSON inside a <script> element: no "<" at all (a "</script" would end the element, a
+    // "<!--" change how it ends); "<" can only be in strings, where \u003c means the same.
     let data = serde_json::to_string(recording)
         .expect("a recording is plain data")
-        .replace("</", "<\\/");
+        .replace('<', "\\u003c");
     PAGE_TEMPLATE
         .replace("{{TITLE}}", &escape(&recording.title))
         .replace("{{THREE_JS}}", THREE_JS)
@@ -176,6 +201,20 @@ pub fn html(recording: &Recording) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_come_at_15_hz_or_more_never_below_the_control_rate_and_end_on_the_last_step() {
+        // The paper's 45 Hz physics, 5 Hz control: every 3 steps.
+        assert_eq!(steps_per_frame(45, 5, 1800), 3);
+        // The fine setting, 240 Hz: every 16 steps (15 Hz).
+        assert_eq!(steps_per_frame(240, 5, 9600), 16);
+        // 100 Hz: 20 steps a control period; 5 divides it and 4000 (20 Hz).
+        assert_eq!(steps_per_frame(100, 5, 4000), 5);
+        // A control rate above 15 Hz: every control step.
+        assert_eq!(steps_per_frame(45, 45, 1800), 1);
+        // An episode whose steps share only 1 with the control period.
+        assert_eq!(steps_per_frame(45, 5, 1801), 1);
+    }
 
     fn plus() -> BodyTree {
         BodyTree::from_json_str(crate::robots::PLUS_10).unwrap()
@@ -215,6 +254,6 @@ mod tests {
             assert!(!page.contains(placeholder), "{placeholder} left");
         }
         // The data cannot end its script element early.
-        assert!(page.contains("a <\\/script> robot"));
+        assert!(page.contains("a \\u003c/script> robot"));
     }
 }

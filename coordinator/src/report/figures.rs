@@ -754,3 +754,36 @@ impl Figure for BestRobots<'_> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_report_links_each_best_robot_where_the_figure_draws_it() {
+        let mut svg = String::new();
+        let area = SVGBackend::with_string(&mut svg, BEST_SIZE).into_drawing_area();
+        let (top, bottom, left, right) = BEST_MARGIN;
+        let cells = area
+            .margin(top, bottom, left, right)
+            .split_evenly(BEST_GRID);
+        let (w, h) = (f64::from(BEST_SIZE.0), f64::from(BEST_SIZE.1));
+        for (k, cell) in cells.iter().enumerate() {
+            let (xs, ys) = cell.get_pixel_range();
+            let [x, y, cw, ch] = best_robot_cell(k).unwrap();
+            for (got, drawn) in [
+                (x * w, xs.start),
+                ((x + cw) * w, xs.end),
+                (y * h, ys.start),
+                ((y + ch) * h, ys.end),
+            ] {
+                assert!(
+                    (got - f64::from(drawn)).abs() <= 2.0,
+                    "cell {k}: {got} vs {drawn}"
+                );
+            }
+        }
+        assert_eq!(cells.len(), 10);
+        assert!(best_robot_cell(10).is_none());
+    }
+}

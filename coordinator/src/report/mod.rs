@@ -143,29 +143,40 @@ fn replay_pages(
             continue;
         };
         let name = format!("best_{}-{}.html", c.slug(), k + 1);
-        let title = format!(
-            "{}, best #{}: {}",
-            c.label(),
-            k + 1,
-            crate::replay::page_title(b.run, b.row.id, ind.generation, ind.result.post_fitness)
-        );
-        crate::replay::write_page(
-            &dir.join(&name),
-            &ind.result.tree,
-            &ind.result.learned_weights,
-            &series.record.config.eval(),
-            &title,
-        )
-        .map_err(|source| ReportError::Replay {
+        let stored = ind.result.post_fitness;
+        let failed = |source| ReportError::Replay {
             run: b.run,
             id: b.row.id,
             source,
-        })?;
-        out.push((
-            cell,
-            format!("replays/{name}"),
-            format!("#{} (run {}, id {})", k + 1, b.run, b.row.id),
-        ));
+        };
+        let (mut recording, _) = crate::replay_page::record(
+            &ind.result.tree,
+            &ind.result.learned_weights,
+            &series.record.config.eval(),
+            "",
+        )
+        .map_err(failed)?;
+        // A database of another build or science version replays differently: the page and
+        // the link say so rather than show another robot's motion as this one's.
+        let reproduced = recording.fitness.to_bits() == stored.to_bits();
+        let mut label = format!("#{} (run {}, id {})", k + 1, b.run, b.row.id);
+        recording.title = format!(
+            "{}, best #{}: {}",
+            c.label(),
+            k + 1,
+            crate::replay::page_title(b.run, b.row.id, ind.generation, stored)
+        );
+        if !reproduced {
+            let note = format!(
+                " (not reproduced: this build replays it to fitness {:.3} m)",
+                recording.fitness
+            );
+            recording.title.push_str(&note);
+            label.push_str(" (not reproduced)");
+        }
+        let path = dir.join(&name);
+        std::fs::write(&path, crate::replay_page::html(&recording)).map_err(io(&path))?;
+        out.push((cell, format!("replays/{name}"), label));
     }
     Ok(out)
 }

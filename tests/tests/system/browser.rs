@@ -1,9 +1,10 @@
-//! The 3-D replay page in a real browser: Debian's Chromium, installed when it is missing (its
-//! packages cached in `target/apt-archives/`), opens a page `coevo replay --html` wrote from a
-//! smoke run, headless with software WebGL (SwiftShader), at `?t=0` and `?t=15`; the
-//! screenshots must show a drawn scene (not one colour, the robot's colours present) and the
-//! robot elsewhere at 15 s. The page must weigh under 2 MB for a 40-s episode. No browser: the
-//! test fails saying why; it never skips.
+//! The 3-D replay page in a real browser: Debian's Chromium, installed when it is missing (the
+//! downloaded packages kept in `target/apt-archives/` for reruns on the same machine), opens a
+//! page `coevo replay --html` wrote from a smoke run, headless with software WebGL
+//! (SwiftShader), at `?t=0` and `?t=15`; the screenshots must show a drawn scene (many colours
+//! where the 3-D view is, the robot's colours there) and the robot's core elsewhere at 15 s.
+//! The page must weigh under 2 MB for a 40-s episode. No browser: the test fails saying why;
+//! it never skips.
 
 use coevo_tests::*;
 use std::path::{Path, PathBuf};
@@ -38,18 +39,19 @@ fn chromium() -> PathBuf {
             .env("DEBIAN_FRONTEND", "noninteractive")
             .output()
     };
-    let first = install(false);
-    let ok =
-        |o: &std::io::Result<std::process::Output>| o.as_ref().is_ok_and(|o| o.status.success());
-    let out = if ok(&first) { first } else { install(true) };
-    match &out {
-        Ok(o) if o.status.success() => {}
-        Ok(o) => panic!(
+    let said = |o: &std::io::Result<std::process::Output>| match o {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(String::from_utf8_lossy(&o.stderr).into_owned()),
+        Err(e) => Some(format!("cannot run apt-get: {e}")),
+    };
+    // From the package lists there are; if that fails, again after `apt-get update`.
+    if let Some(first) = said(&install(false))
+        && let Some(second) = said(&install(true))
+    {
+        panic!(
             "cannot install Debian's chromium with apt-get (is Debian's archive reachable, are we \
-             root?): {}",
-            String::from_utf8_lossy(&o.stderr)
-        ),
-        Err(e) => panic!("cannot run apt-get to install chromium: {e}"),
+             root?): first try: {first}; after apt-get update: {second}"
+        );
     }
     found("chromium").expect("chromium installed but not on the PATH")
 }
@@ -58,10 +60,12 @@ fn chromium() -> PathBuf {
 fn screenshot(browser: &Path, page: &Path, query: &str, out: &Path) -> (u32, u32, Vec<u8>) {
     let url = format!("file://{}{query}", page.display());
     let profile = out.with_extension("profile");
-    let run = Command::new(browser)
+    let log = out.with_extension("log");
+    let mut child = Command::new(browser)
         .args([
             "--headless",
             "--no-sandbox",
+            "--disable-dev-shm-usage",
             "--use-angle=swiftshader",
             "--enable-unsafe-swiftshader",
             "--hide-scrollbars",
@@ -72,12 +76,16 @@ fn screenshot(browser: &Path, page: &Path, query: &str, out: &Path) -> (u32, u32
         .arg(format!("--user-data-dir={}", profile.display()))
         .arg(format!("--screenshot={}", out.display()))
         .arg(&url)
-        .output()
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log).expect("the browser's log"))
+        .spawn()
         .expect("run chromium");
+    // A browser that hangs must not hold the test run: 90 s, then it is killed.
+    let status = wait_exit(&mut child, std::time::Duration::from_secs(90));
     assert!(
-        run.status.success() && out.exists(),
-        "chromium did not take the screenshot of {url}: {}",
-        String::from_utf8_lossy(&run.stderr)
+        status.is_some_and(|s| s.success()) && out.exists(),
+        "chromium did not take the screenshot of {url} ({status:?}): {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
     );
     let decoder = png::Decoder::new(std::io::BufReader::new(
         std::fs::File::open(out).expect("the screenshot"),
@@ -93,31 +101,67 @@ fn screenshot(browser: &Path, page: &Path, query: &str, out: &Path) -> (u32, u32
     (info.width, info.height, rgb)
 }
 
-/// The pixels of the robot: saturated and not the targets' green, outside the bands of the
-/// page's text (the heading box at the top, the control bar at the bottom). Their count and
-/// centroid.
-fn robot_pixels(w: u32, h: u32, rgb: &[u8]) -> (usize, [f64; 2]) {
-    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
-    for y in 130..h.saturating_sub(60) {
+/// The rows of the 3-D view between the page's text (the heading box at the top, the control
+/// bar at the bottom).
+fn view_rows(h: u32) -> std::ops::Range<u32> {
+    130..h.saturating_sub(60)
+}
+
+/// The hue (degrees), saturation and value of a pixel.
+fn hue_saturation(p: &[u8]) -> (f64, f64, f64) {
+    let (r, g, b) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let c = max - min;
+    let hue = if c == 0.0 {
+        0.0
+    } else if max == r {
+        60.0 * ((g - b) / c).rem_euclid(6.0)
+    } else if max == g {
+        60.0 * ((b - r) / c + 2.0)
+    } else {
+        60.0 * ((r - g) / c + 4.0)
+    };
+    (hue, if max == 0.0 { 0.0 } else { c / max }, max)
+}
+
+/// In the 3-D view: the pixels of any module colour (saturated, not the targets' green), and
+/// those of the core's yellow (#f2c12e, shaded) with their centre.
+fn robot_pixels(w: u32, h: u32, rgb: &[u8]) -> (usize, usize, [f64; 2]) {
+    let (mut any, mut core, mut sx, mut sy) = (0usize, 0usize, 0.0, 0.0);
+    for y in view_rows(h) {
         for x in 0..w {
             let i = ((y * w + x) * 3) as usize;
-            let (r, g, b) = (
-                f64::from(rgb[i]),
-                f64::from(rgb[i + 1]),
-                f64::from(rgb[i + 2]),
-            );
-            let max = r.max(g).max(b);
-            let min = r.min(g).min(b);
-            let saturated = max > 50.0 && (max - min) / max > 0.35;
-            let green = g >= r && g >= b;
-            if saturated && !green {
-                n += 1;
+            let (hue, sat, value) = hue_saturation(&rgb[i..i + 3]);
+            if sat > 0.35 && value > 50.0 && !(75.0..=165.0).contains(&hue) {
+                any += 1;
+            }
+            if sat > 0.45 && value > 90.0 && (35.0..=60.0).contains(&hue) {
+                core += 1;
                 sx += f64::from(x);
                 sy += f64::from(y);
             }
         }
     }
-    (n, [sx / n.max(1) as f64, sy / n.max(1) as f64])
+    (
+        any,
+        core,
+        [sx / core.max(1) as f64, sy / core.max(1) as f64],
+    )
+}
+
+/// The core's distance in the floor plane from t = 0 to t = `at`, from a 5-Hz trajectory CSV.
+fn moved_by(trajectory: &str, at: f64) -> f64 {
+    let rows: Vec<Vec<f64>> = trajectory
+        .lines()
+        .filter_map(|l| l.split(',').map(|v| v.parse().ok()).collect())
+        .collect();
+    let first = &rows[0];
+    let then = rows
+        .iter()
+        .min_by(|a, b| (a[0] - at).abs().total_cmp(&(b[0] - at).abs()))
+        .unwrap();
+    (then[1] - first[1]).hypot(then[2] - first[2])
 }
 
 #[test]
@@ -145,28 +189,53 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
         String::from_utf8_lossy(&run.stderr)
     );
 
-    // The individual that moved its core furthest: the best fitness, with hinges.
+    // The individual (with hinges) whose core moved furthest by 15 s, from each one's
+    // replayed trajectory: the page must show it elsewhere.
     let csv = export(&db);
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (id, post, h) = (col("id"), col("post_fitness"), col("h"));
-    let best = csv
+    let (id, h) = (col("id"), col("h"));
+    let trajectory = dir.path().join("trajectory.csv");
+    let mut furthest = (0.0, String::new());
+    for row in csv
         .lines()
         .skip(1)
         .map(|l| l.split(',').collect::<Vec<_>>())
-        .filter(|r| r[h] != "0")
-        .max_by(|a, b| {
-            let f = |r: &Vec<&str>| r[post].parse::<f64>().unwrap();
-            f(a).total_cmp(&f(b))
-        })
-        .expect("an individual with hinges");
+    {
+        if row[h] == "0" {
+            continue;
+        }
+        let out = coevo(&[
+            "replay",
+            "--db",
+            db.to_str().unwrap(),
+            "--individual",
+            row[id],
+            "--trajectory",
+            trajectory.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let moved = moved_by(&std::fs::read_to_string(&trajectory).unwrap(), 15.0);
+        if moved > furthest.0 {
+            furthest = (moved, row[id].to_string());
+        }
+    }
+    let (moved_m, best) = furthest;
+    assert!(
+        moved_m > 0.05,
+        "no robot of the smoke run moved 5 cm in 15 s ({moved_m} m): nothing to see"
+    );
     let page = dir.path().join("replay.html");
     let out = coevo(&[
         "replay",
         "--db",
         db.to_str().unwrap(),
         "--individual",
-        best[id],
+        &best,
         "--html",
         page.to_str().unwrap(),
     ]);
@@ -193,7 +262,11 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
     );
     assert_eq!((w0, h0), (w15, h15));
     for (name, rgb) in [("t=0", &at0), ("t=15", &at15)] {
-        let mut colours: Vec<[u8; 3]> = rgb.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
+        // Where the 3-D view is, not the text around it: a scene that WebGL did not draw is
+        // one colour there.
+        let rows = view_rows(h0);
+        let view = &rgb[(rows.start * w0 * 3) as usize..(rows.end * w0 * 3) as usize];
+        let mut colours: Vec<[u8; 3]> = view.chunks(3).map(|p| [p[0], p[1], p[2]]).collect();
         colours.sort_unstable();
         colours.dedup();
         assert!(
@@ -202,20 +275,21 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
             colours.len()
         );
     }
-    let (n0, c0) = robot_pixels(w0, h0, &at0);
-    let (n15, c15) = robot_pixels(w15, h15, &at15);
+    let (any0, core0, c0) = robot_pixels(w0, h0, &at0);
+    let (any15, core15, c15) = robot_pixels(w15, h15, &at15);
     assert!(
-        n0 > 30 && n15 > 30,
-        "no robot drawn: {n0} and {n15} robot pixels"
+        any0 > 30 && any15 > 30 && core0 > 10 && core15 > 10,
+        "no robot drawn: {any0} and {any15} module pixels, {core0} and {core15} of the core"
     );
     let moved = (c15[0] - c0[0]).hypot(c15[1] - c0[1]);
-    let differ = at0.iter().zip(&at15).filter(|(a, b)| a != b).count();
     eprintln!(
-        "robot: {n0} px at {c0:?}, {n15} px at {c15:?}: moved {moved:.1} px; {differ} bytes differ"
+        "the core moved {moved_m:.3} m by 15 s; on the page its {core0} px at {c0:?} went to \
+         {core15} px at {c15:?}: {moved:.1} px"
     );
+    // The default camera frames about 3 m across 960 px: 5 cm or more is 10 px or more.
     assert!(
-        moved > 3.0,
-        "the robot is not elsewhere at 15 s: its pixels' centre moved {moved:.1} px"
+        moved > 5.0,
+        "the robot is not elsewhere at 15 s: its core's pixels moved {moved:.1} px"
     );
 }
 
