@@ -56,6 +56,17 @@ fn chromium() -> PathBuf {
     found("chromium").expect("chromium installed but not on the PATH")
 }
 
+/// `coevo ARGS`, which must succeed; its standard output.
+fn coevo_ok(args: &[&str]) -> Vec<u8> {
+    let out = coevo(args);
+    assert!(
+        out.status.success(),
+        "coevo {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
 /// A screenshot of `page` (with `query`) in headless Chromium, as RGB rows.
 fn screenshot(browser: &Path, page: &Path, query: &str, out: &Path) -> (u32, u32, Vec<u8>) {
     let url = format!("file://{}{query}", page.display());
@@ -172,7 +183,7 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
     let config = dir.path().join("long-episodes.toml");
     std::fs::write(&config, "[task]\nsim_seconds = 20.0\n").unwrap();
     let db = dir.path().join("smoke.sqlite");
-    let run = coevo(&[
+    coevo_ok(&[
         "run",
         "--preset",
         "smoke",
@@ -183,11 +194,6 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
         "--db",
         db.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
 
     // The individual (with hinges) whose core moved furthest by 15 s, from each one's
     // replayed trajectory: the page must show it elsewhere.
@@ -205,7 +211,7 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
         if row[h] == "0" {
             continue;
         }
-        let out = coevo(&[
+        coevo_ok(&[
             "replay",
             "--db",
             db.to_str().unwrap(),
@@ -214,11 +220,6 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
             "--trajectory",
             trajectory.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         let moved = moved_by(&std::fs::read_to_string(&trajectory).unwrap(), 15.0);
         if moved > furthest.0 {
             furthest = (moved, row[id].to_string());
@@ -230,7 +231,7 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
         "no robot of the smoke run moved 5 cm in 15 s ({moved_m} m): nothing to see"
     );
     let page = dir.path().join("replay.html");
-    let out = coevo(&[
+    let out = coevo_ok(&[
         "replay",
         "--db",
         db.to_str().unwrap(),
@@ -239,12 +240,7 @@ fn a_replay_page_draws_the_robot_and_moves_it_in_headless_chromium() {
         "--html",
         page.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&out).unwrap();
     let bytes = std::fs::metadata(&page).unwrap().len();
     assert_eq!(report["html_bytes"], bytes);
     let html = std::fs::read_to_string(&page).unwrap();
@@ -315,7 +311,7 @@ fn a_40_s_replay_page_weighs_under_2_mb() {
     let tree = dir.path().join("plus.json");
     std::fs::write(&tree, PLUS_10).unwrap();
     let page = dir.path().join("plus.html");
-    let out = coevo(&[
+    let out = coevo_ok(&[
         "eval",
         "--tree",
         tree.to_str().unwrap(),
@@ -323,13 +319,8 @@ fn a_40_s_replay_page_weighs_under_2_mb() {
         "--html",
         page.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let bytes = std::fs::metadata(&page).unwrap().len();
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(report["html_bytes"], bytes);
     eprintln!("a 40-s replay page: {bytes} bytes");
     assert!(bytes < 2_000_000, "{bytes} bytes");
