@@ -573,50 +573,36 @@ fn page_html(
         let _ = writeln!(h, "<h2>{}</h2>\n<p>{}</p>", escape(heading), escape(text));
         for name in fs {
             if let Some(f) = figures.iter().find(|f| f.name == *name) {
+                // The image links to its SVG; a best-robots figure's drawings instead each
+                // link to their robot's 3-D replay page, listed in the caption too.
+                let (n, t) = (&f.name, escape(&f.title));
+                let mut image = format!("<img src=\"figures/{n}.png\" alt=\"{t}\">");
+                let mut replays = String::new();
                 if f.replays.is_empty() {
-                    let _ = writeln!(
-                        h,
-                        "<figure id=\"figure-{n}\"><a href=\"figures/{n}.svg\"><img src=\"figures/{n}.png\" \
-                         alt=\"{t}\"></a><figcaption><b>{t}.</b> {c} (<a href=\"figures/{n}.svg\">SVG</a>)\
-                         </figcaption></figure>",
-                        n = f.name,
-                        t = escape(&f.title),
-                        c = escape(&f.caption)
-                    );
+                    image = format!("<a href=\"figures/{n}.svg\">{image}</a>");
                 } else {
-                    // Each drawing links to its robot's 3-D replay page.
-                    let _ = write!(
-                        h,
-                        "<figure id=\"figure-{n}\"><div class=\"replays\"><img src=\"figures/{n}.png\" \
-                         alt=\"{t}\">",
-                        n = f.name,
-                        t = escape(&f.title),
-                    );
+                    replays.push_str(" Each drawing opens the robot's 3-D replay:");
                     for ([x, y, w, hh], href, label) in &f.replays {
+                        let l = escape(label);
                         let _ = write!(
-                            h,
+                            image,
                             "<a class=\"replay\" href=\"{href}\" title=\"3-D replay of {l}\" \
                              style=\"left:{:.3}%;top:{:.3}%;width:{:.3}%;height:{:.3}%\"></a>",
                             x * 100.0,
                             y * 100.0,
                             w * 100.0,
                             hh * 100.0,
-                            l = escape(label)
                         );
+                        let _ = write!(replays, " <a href=\"{href}\">{l}</a>");
                     }
-                    let _ = write!(
-                        h,
-                        "</div><figcaption><b>{t}.</b> {c} (<a href=\"figures/{n}.svg\">SVG</a>) \
-                         Each drawing opens the robot's 3-D replay:",
-                        n = f.name,
-                        t = escape(&f.title),
-                        c = escape(&f.caption)
-                    );
-                    for (_, href, label) in &f.replays {
-                        let _ = write!(h, " <a href=\"{href}\">{}</a>", escape(label));
-                    }
-                    let _ = writeln!(h, "</figcaption></figure>");
+                    image = format!("<div class=\"replays\">{image}</div>");
                 }
+                let _ = writeln!(
+                    h,
+                    "<figure id=\"figure-{n}\">{image}<figcaption><b>{t}.</b> {c} \
+                     (<a href=\"figures/{n}.svg\">SVG</a>){replays}</figcaption></figure>",
+                    c = escape(&f.caption)
+                );
             }
         }
         for name in ts {

@@ -370,6 +370,30 @@ fn replay_reproduces_every_stored_fitness_bit_for_bit() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no individual 99"));
+
+    // A replay page that cannot be written: a clear error naming the file, and the database
+    // as it was (it is only read).
+    let before = std::fs::read(&a).unwrap();
+    let nowhere = dir.path().join("no-such-dir").join("r.html");
+    let out = command()
+        .args([
+            "replay",
+            "--db",
+            a.to_str().unwrap(),
+            "--individual",
+            "3",
+            "--html",
+        ])
+        .arg(&nowhere)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot write") && err.contains("r.html"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), before);
 }
 
 #[test]
