@@ -1,6 +1,12 @@
-//! The one entry point a worker calls: [`evaluate`] a [`Job`] (develop the body, learn its
-//! brain with RevDE in simulation, measure it) into a [`JobResult`]. Pure: the same job gives
-//! bit-identical results in any thread, process or order.
+//! The one entry point that evaluates a job: [`evaluate_with`] (or [`evaluate`], on the
+//! calling thread) a [`Job`] (develop the body, learn its brain with RevDE in simulation,
+//! measure it) into a [`JobResult`]. Pure: the same job gives bit-identical results in any
+//! thread, process or order.
+//!
+//! A job's simulations within one RevDE batch are independent of each other, so
+//! [`evaluate_with`] hands each batch to an [`EpisodeRunner`], which may run them on any
+//! threads it has; it returns them in candidate order, and the result is the same bits
+//! whichever runner ran them ([`OneThread`] here; the worker's lends idle threads).
 
 use crate::SCIENCE_VERSION;
 use crate::body::tree::BodyTree;
@@ -8,10 +14,10 @@ use crate::config::EvalConfig;
 use crate::develop::{QueryMechanism, develop};
 use crate::genotype::body::BodyGenotype;
 use crate::genotype::brain::{BrainGenotype, LayoutError};
-use crate::learn::revde::learn;
+use crate::learn::revde::learn_batched;
 use crate::measures::traits::{Measures, measure};
 use crate::rng::from_u64;
-use crate::simulate::{Probe, Robot, simulate};
+use crate::simulate::{Episode, Probe, Robot, simulate};
 use serde::{Deserialize, Serialize};
 
 /// One evaluation: a robot's genotypes and everything that decides its result.
@@ -113,21 +119,56 @@ impl Job {
     }
 }
 
-/// Evaluates a job: develops the body, then [`evaluate_tree`].
-pub fn evaluate(job: &Job) -> Result<JobResult, EvalError> {
-    job.config.validate().map_err(EvalError::Config)?;
-    let tree = develop(&job.body, job.query, &job.config.develop);
-    evaluate_tree(&tree, &job.brain, &job.config, job.seed, job.learn)
+/// Runs a batch of independent episodes. `run(i)` is a pure function of `i`: an
+/// implementation may call it on any threads, in any order, and must return the episodes
+/// in index order; what it returns is then the same whatever it did.
+pub trait EpisodeRunner {
+    /// `run(i)` for every `i` in `0..n`, in index order.
+    fn run_all(&self, n: usize, run: &(dyn Fn(usize) -> Episode + Sync)) -> Vec<Episode>;
 }
 
-/// Evaluates a given body with a brain: simulates the inherited weights and, with `learn`,
-/// runs RevDE from them.
+/// The calling thread runs every episode, one after the other.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OneThread;
+
+impl EpisodeRunner for OneThread {
+    fn run_all(&self, n: usize, run: &(dyn Fn(usize) -> Episode + Sync)) -> Vec<Episode> {
+        (0..n).map(run).collect()
+    }
+}
+
+/// Evaluates a job on the calling thread: [`evaluate_with`] [`OneThread`].
+pub fn evaluate(job: &Job) -> Result<JobResult, EvalError> {
+    evaluate_with(job, &OneThread)
+}
+
+/// Evaluates a job: develops the body, then [`evaluate_tree_with`].
+pub fn evaluate_with(job: &Job, runner: &dyn EpisodeRunner) -> Result<JobResult, EvalError> {
+    job.config.validate().map_err(EvalError::Config)?;
+    let tree = develop(&job.body, job.query, &job.config.develop);
+    evaluate_tree_with(&tree, &job.brain, &job.config, job.seed, job.learn, runner)
+}
+
+/// [`evaluate_tree_with`] on the calling thread.
 pub fn evaluate_tree(
     tree: &BodyTree,
     brain: &BrainGenotype,
     config: &EvalConfig,
     seed: u64,
     learn_weights: bool,
+) -> Result<JobResult, EvalError> {
+    evaluate_tree_with(tree, brain, config, seed, learn_weights, &OneThread)
+}
+
+/// Evaluates a given body with a brain: simulates the inherited weights and, with `learn`,
+/// runs RevDE from them, each RevDE batch's episodes on `runner`.
+pub fn evaluate_tree_with(
+    tree: &BodyTree,
+    brain: &BrainGenotype,
+    config: &EvalConfig,
+    seed: u64,
+    learn_weights: bool,
+    runner: &dyn EpisodeRunner,
 ) -> Result<JobResult, EvalError> {
     config.validate().map_err(EvalError::Config)?;
     let modules = tree.module_count();
@@ -158,31 +199,44 @@ pub fn evaluate_tree(
         // A body without hinges cannot move: fitness 0 without simulation.
         return Ok(result);
     }
-    let mut run = |weights: &[f64]| {
-        let e = simulate(&robot, weights, config, Probe::default());
+    let mut count = |e: &Episode| {
         result.simulations += 1;
         result.physics_steps += e.steps;
         if e.invalid {
             result.invalid_simulations += 1;
         }
-        e
     };
     if !learn_weights {
-        let e = run(&inherited);
+        let e = simulate(&robot, &inherited, config, Probe::default());
+        count(&e);
         result.pre_fitness = e.fitness;
         result.post_fitness = e.fitness;
         result.invalid = e.invalid;
         return Ok(result);
     }
     let mut first_invalid = None;
-    let outcome = learn(&inherited, &config.learning, from_u64(seed), |w| {
-        let e = run(w);
-        first_invalid.get_or_insert(e.invalid);
-        if e.invalid {
-            f64::NEG_INFINITY
-        } else {
-            e.fitness
-        }
+    let outcome = learn_batched(&inherited, &config.learning, from_u64(seed), |batch| {
+        let robot = &robot;
+        let episodes = runner.run_all(batch.len(), &|i| {
+            simulate(robot, &batch[i], config, Probe::default())
+        });
+        assert_eq!(
+            episodes.len(),
+            batch.len(),
+            "an episode runner returns one episode per candidate"
+        );
+        episodes
+            .iter()
+            .map(|e| {
+                count(e);
+                first_invalid.get_or_insert(e.invalid);
+                if e.invalid {
+                    f64::NEG_INFINITY
+                } else {
+                    e.fitness
+                }
+            })
+            .collect()
     });
     result.invalid = first_invalid.unwrap_or(false);
     result.pre_fitness = if result.invalid {

@@ -153,7 +153,7 @@ pub fn run(
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         0,
-        crate::evaluator::science(),
+        crate::evaluator::science(0),
         halt,
         Duration::from_secs(1),
     );

@@ -4,7 +4,9 @@
 //! the gRPC service) take jobs; [`QueueEvaluator::local`] is the same without a server.
 //!
 //! What a thread runs is an [`EvalFn`]: the science ([`science`]) or, in tests of the driver,
-//! the dispatch and resume, [`synthetic`] results that cost microseconds.
+//! the dispatch and resume, [`synthetic`] results that cost microseconds. The local threads
+//! lend themselves to each other's RevDE batches when they are idle, as a worker's slots do
+//! ([`coevo_worker::spare_threads`]; same bits).
 //!
 //! A finished job carries the CPU time it took where it ran ([`Evaluated`]), for the report's
 //! compute table (bookkeeping, not science: it never enters a result or the export). While a
@@ -15,9 +17,10 @@
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
 use crate::shutdown::StopSignal;
-use coevo_common::evaluate::{Job, evaluate, placeholder};
+use coevo_common::evaluate::{Job, evaluate_with, placeholder};
 pub use coevo_proto::outcome::Evaluated;
 use coevo_proto::outcome::{FailureKind, JobFailure, JobOutcome};
+use coevo_worker::spare_threads::SpareThreads;
 use std::sync::Arc;
 use std::sync::mpsc::RecvTimeoutError;
 use std::time::{Duration, Instant};
@@ -25,21 +28,25 @@ use std::time::{Duration, Instant};
 /// What a thread does with a job.
 pub type EvalFn = Arc<dyn Fn(&Job) -> JobOutcome + Send + Sync>;
 
-/// Evaluates one job on the calling thread, timing its CPU use.
-pub fn evaluate_timed(job: &Job) -> JobOutcome {
+/// Evaluates one job on the calling thread and whatever threads of `spare` are idle, timing
+/// its CPU use (all of those threads').
+pub fn evaluate_timed(job: &Job, spare: &Arc<SpareThreads>) -> JobOutcome {
+    let threads = spare.job();
     let start = thread_cpu_seconds();
-    let result =
-        evaluate(job).map_err(|e| JobFailure::new(FailureKind::Evaluation, e.to_string()))?;
+    let result = evaluate_with(job, &threads)
+        .map_err(|e| JobFailure::new(FailureKind::Evaluation, e.to_string()))?;
     Ok(Evaluated {
         result,
-        cpu_seconds: thread_cpu_seconds() - start,
+        cpu_seconds: thread_cpu_seconds() - start + threads.helper_cpu_seconds(),
     })
 }
 
-/// The science: [`evaluate_timed`], with a panic turned into a failure.
-pub fn science() -> EvalFn {
-    Arc::new(|job: &Job| {
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| evaluate_timed(job)))
+/// The science for `threads` local threads: [`evaluate_timed`] with one pool of spare
+/// threads among them, a panic turned into a failure.
+pub fn science(threads: usize) -> EvalFn {
+    let spare = SpareThreads::new(threads);
+    Arc::new(move |job: &Job| {
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| evaluate_timed(job, &spare)))
             .unwrap_or_else(|p| {
                 let what = p
                     .downcast_ref::<&str>()
@@ -162,7 +169,7 @@ impl QueueEvaluator {
         QueueEvaluator::new(
             Dispatch::new(DispatchConfig::default(), 0, threads as u32),
             threads,
-            science(),
+            science(threads),
             StopSignal::new(),
             Duration::from_secs(60),
         )

@@ -332,7 +332,7 @@ fn experiment_command(
         &settings,
         &store,
         &mut progress,
-        evaluator::science(),
+        evaluator::science(settings.local_threads),
         first_signal_then_exit_on_second(),
     )?;
     let summary = &executed.summary;

@@ -2,8 +2,9 @@
 //!
 //! Connects to a coordinator (with backoff, saying so when it cannot), registers, then runs
 //! `threads` evaluation slots until the coordinator's study is complete: one long poll asks
-//! for a job per idle slot; each slot evaluates its job on a blocking thread and delivers the
-//! result or the failure, retrying until the coordinator answers.
+//! for a job per idle slot; each slot evaluates its job on a blocking thread (with the threads
+//! of the idle slots lent to its RevDE batches: [`spare_threads`]) and delivers the result or
+//! the failure, retrying until the coordinator answers.
 //! Heartbeats list the jobs held, so their leases stay alive. On shutdown (SIGTERM) a
 //! notification drains it: it stops fetching, finishes and reports its jobs (or abandons them
 //! past the drain timeout), deregisters and returns. No science and no SQL here.
@@ -24,12 +25,15 @@
 //! * [`tls_probe`]: telling a TLS coordinator dialled over plain http.
 //! * [`health`]: the standard gRPC health service for container probes.
 //! * [`capacity`]: the default slot count (the container's CPU quota).
+//! * [`spare_threads`]: idle slots' threads lent to the running jobs' RevDE batches (also the
+//!   coordinator's local threads use it).
 
 pub mod capacity;
 pub mod health;
 pub mod report;
 pub mod session;
 pub mod slot;
+pub mod spare_threads;
 pub mod tls_probe;
 
 use coevo_proto::v1::DeregisterRequest;
@@ -41,7 +45,7 @@ use std::time::Duration;
 pub struct WorkerConfig {
     /// The coordinator's URL, e.g. `http://127.0.0.1:50051`.
     pub coordinator: String,
-    /// Evaluation slots (one job per thread).
+    /// Evaluation slots (one job per thread; an idle slot's thread helps the running jobs).
     pub threads: usize,
     /// The shared token.
     pub token: Option<String>,

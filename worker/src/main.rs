@@ -23,8 +23,9 @@ struct Args {
     /// (default 0; the Kubernetes manifests use 75 so that a Job replaces the pod).
     #[arg(long, default_value_t = 0)]
     exit_code_on_stop: u8,
-    /// Jobs evaluated at once, one per thread (default: the container's CPU quota, cgroup
-    /// `cpu.max`, rounded up; without a quota, every core).
+    /// Jobs evaluated at once, one per thread; an idle one's thread helps the running jobs
+    /// (default: the container's CPU quota, cgroup `cpu.max`, rounded up; without a quota,
+    /// every core).
     #[arg(long)]
     threads: Option<usize>,
     /// A file holding the shared token.

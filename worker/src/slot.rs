@@ -6,11 +6,13 @@
 //! forgotten registration is made again first). While a job is held (running, or its report
 //! not yet delivered) it is listed in the heartbeats, so its lease stays alive. The fetcher
 //! ends when the worker drains or the coordinator says its study is complete; each slot then
-//! finishes its job and ends.
+//! finishes its job and ends. The slots share one [`SpareThreads`] pool: an idle slot's thread
+//! runs episodes of the running jobs' RevDE batches (same bits).
 
 use crate::report::{Delivery, deliver};
 use crate::session::{Session, fatal};
-use coevo_common::evaluate::evaluate;
+use crate::spare_threads::SpareThreads;
+use coevo_common::evaluate::evaluate_with;
 use coevo_proto::outcome::{FailureKind, JobFailure};
 use coevo_proto::v1::{FetchJobsRequest, LeasedJob, ReportResultRequest, report_result_request};
 use coevo_proto::{RESULT_FORMAT, convert};
@@ -31,9 +33,10 @@ pub fn start(session: &Arc<Session>, threads: usize, tasks: &mut tokio::task::Jo
     let idle = Arc::new(Semaphore::new(threads));
     let (hand, jobs) = mpsc::channel::<Handed>(threads);
     let jobs = Arc::new(Mutex::new(jobs));
+    let spare = SpareThreads::new(threads);
     tasks.spawn(fetch(session.clone(), idle, hand));
     for slot in 0..threads {
-        tasks.spawn(run(session.clone(), jobs.clone(), slot));
+        tasks.spawn(run(session.clone(), jobs.clone(), spare.clone(), slot));
     }
 }
 
@@ -153,13 +156,18 @@ async fn fetch(session: Arc<Session>, idle: Arc<Semaphore>, hand: mpsc::Sender<H
 
 /// Slot number `slot`: evaluates the jobs it is handed until the fetcher ends (or a fatal
 /// refusal).
-async fn run(session: Arc<Session>, jobs: Arc<Mutex<mpsc::Receiver<Handed>>>, slot: usize) {
+async fn run(
+    session: Arc<Session>,
+    jobs: Arc<Mutex<mpsc::Receiver<Handed>>>,
+    spare: Arc<SpareThreads>,
+    slot: usize,
+) {
     loop {
         let next = jobs.lock().await.recv().await;
         let Some((leased, permit)) = next else {
             return;
         };
-        let delivered = run_job(&session, leased, slot).await;
+        let delivered = run_job(&session, leased, &spare, slot).await;
         drop(permit);
         if delivered == Delivery::Fatal {
             return;
@@ -168,9 +176,14 @@ async fn run(session: Arc<Session>, jobs: Arc<Mutex<mpsc::Receiver<Handed>>>, sl
 }
 
 /// Evaluates one leased job and delivers its report; the job is listed as held meanwhile.
-async fn run_job(session: &Session, leased: LeasedJob, slot: usize) -> Delivery {
+async fn run_job(
+    session: &Session,
+    leased: LeasedJob,
+    spare: &Arc<SpareThreads>,
+    slot: usize,
+) -> Delivery {
     let id = leased.job_id;
-    let (outcome, cpu_seconds) = evaluate_leased(&leased).await;
+    let (outcome, cpu_seconds) = evaluate_leased(&leased, spare).await;
     let request = ReportResultRequest {
         worker_id: String::new(),
         job_id: id,
@@ -191,8 +204,12 @@ async fn run_job(session: &Session, leased: LeasedJob, slot: usize) -> Delivery 
     delivered
 }
 
-/// The job's result bytes or its failure, and the CPU seconds it took.
-async fn evaluate_leased(leased: &LeasedJob) -> (Result<Vec<u8>, JobFailure>, f64) {
+/// The job's result bytes or its failure, and the CPU seconds it took (its slot's thread and
+/// the threads lent to it).
+async fn evaluate_leased(
+    leased: &LeasedJob,
+    spare: &Arc<SpareThreads>,
+) -> (Result<Vec<u8>, JobFailure>, f64) {
     let job = match convert::decode_job(
         leased.job_format,
         &leased.job,
@@ -207,9 +224,16 @@ async fn evaluate_leased(leased: &LeasedJob) -> (Result<Vec<u8>, JobFailure>, f6
             );
         }
     };
+    let spare = spare.clone();
     let ran = tokio::task::spawn_blocking(move || {
+        let threads = spare.job();
         let start = thread_cpu_seconds();
-        evaluate(&job).map(|r| (r, thread_cpu_seconds() - start))
+        evaluate_with(&job, &threads).map(|r| {
+            (
+                r,
+                thread_cpu_seconds() - start + threads.helper_cpu_seconds(),
+            )
+        })
     })
     .await;
     match ran {

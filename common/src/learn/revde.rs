@@ -279,8 +279,23 @@ pub struct LearnOutcome {
     pub evaluations: usize,
 }
 
-/// Runs RevDE to the end of its budget on `objective`.
+/// Runs RevDE to the end of its budget on `objective`, one candidate at a time.
 pub fn learn<R: Rng, F: FnMut(&[f64]) -> f64>(
+    initial: &[f64],
+    config: &RevDeConfig,
+    rng: R,
+    mut objective: F,
+) -> LearnOutcome {
+    learn_batched(initial, config, rng, |batch| {
+        batch.iter().map(|x| objective(x)).collect()
+    })
+}
+
+/// Runs RevDE to the end of its budget, `objective` taking a whole batch of candidates and
+/// returning their fitnesses in order (the candidates of a batch are independent: it may
+/// evaluate them at once). Panics when it returns another number of fitnesses than it was
+/// given candidates.
+pub fn learn_batched<R: Rng, F: FnMut(&[Vec<f64>]) -> Vec<f64>>(
     initial: &[f64],
     config: &RevDeConfig,
     rng: R,
@@ -288,9 +303,9 @@ pub fn learn<R: Rng, F: FnMut(&[f64]) -> f64>(
 ) -> LearnOutcome {
     let mut de = RevDe::new(initial, config.clone(), rng);
     while let Some(batch) = de.ask() {
-        let fitness: Vec<f64> = batch.iter().map(|x| objective(x)).collect();
+        let fitness = objective(batch);
         de.tell(&fitness)
-            .expect("the batch size is the one asked for");
+            .expect("the objective returns one fitness per candidate");
     }
     let (best, best_fitness) = de.best();
     LearnOutcome {

@@ -5,13 +5,16 @@ use coevo_common::SCIENCE_VERSION;
 use coevo_common::body::BodyTree;
 use coevo_common::config::EvalConfig;
 use coevo_common::develop::QueryMechanism;
-use coevo_common::evaluate::{EvalError, Job, JobResult, evaluate, evaluate_tree};
+use coevo_common::evaluate::{
+    EpisodeRunner, EvalError, Job, JobResult, evaluate, evaluate_tree, evaluate_with,
+};
 use coevo_common::genotype::BodyGenotype;
 use coevo_common::genotype::brain::BrainGenotype;
 use coevo_common::genotype::cppn::{CppnMutationConfig, InnovationTracker};
 use coevo_common::mjcf::to_mjcf;
 use coevo_common::rng::{Purpose, Seed, StreamId, stream};
 use coevo_common::scene::{CollisionShapes, Layout};
+use coevo_common::simulate::Episode;
 
 /// The random initial genotypes of `individual` under run seed `seed`, as a job with `config`
 /// (job seed 99, learning).
@@ -83,6 +86,33 @@ fn the_same_job_gives_the_same_bits_twice_and_in_two_threads() {
     assert_eq!(a.learning_curve.len(), 2);
     assert!(a.post_fitness >= a.pre_fitness);
     assert_eq!(a.science_version, SCIENCE_VERSION);
+}
+
+/// Runs a batch backwards, every episode on a thread of its own: what any runner may do.
+struct BackwardsOnThreads;
+
+impl EpisodeRunner for BackwardsOnThreads {
+    fn run_all(&self, n: usize, run: &(dyn Fn(usize) -> Episode + Sync)) -> Vec<Episode> {
+        let mut out: Vec<Option<Episode>> = vec![None; n];
+        std::thread::scope(|s| {
+            let started: Vec<_> = (0..n).rev().map(|i| (i, s.spawn(move || run(i)))).collect();
+            for (i, h) in started {
+                out[i] = Some(h.join().unwrap());
+            }
+        });
+        out.into_iter().map(Option::unwrap).collect()
+    }
+}
+
+/// A job's RevDE batches may run on any threads in any order (the worker lends idle threads
+/// to them): the result is the same, every field, bit for bit.
+#[test]
+fn any_episode_runner_gives_the_same_result() {
+    let job = small_job();
+    let one = evaluate(&job).unwrap();
+    let many = evaluate_with(&job, &BackwardsOnThreads).unwrap();
+    assert_eq!(bits(&many), bits(&one));
+    assert_eq!(many, one);
 }
 
 #[test]
