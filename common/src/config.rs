@@ -22,7 +22,10 @@ pub enum SelfCollision {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Physics steps per simulated second.
+    /// Physics steps per simulated second. 40 since science version 4 (45 before): measured
+    /// with the same sanity figures and as many learned robots within 10% of the fine reference
+    /// as 45, 12% fewer instructions; at 35 and 30 learned gaits exploit the coarse step
+    /// (docs/science.md section 10).
     pub physics_hz: u32,
     /// Solver iterations (substeps) per step.
     pub solver_iterations: u32,
@@ -54,7 +57,7 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         PhysicsConfig {
-            physics_hz: 45,
+            physics_hz: 40,
             solver_iterations: 1,
             pgs_iterations: 6,
             collision_shapes: CollisionShapes::Plate,

@@ -386,7 +386,7 @@ pub struct PhysicsArgs {
     #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
     pub collision: CollisionShapes,
     /// Physics steps per simulated second.
-    #[arg(long, default_value_t = 45)]
+    #[arg(long, default_value_t = 40)]
     pub physics_hz: u32,
     /// Solver iterations per step.
     #[arg(long, default_value_t = 1)]
@@ -394,6 +394,9 @@ pub struct PhysicsArgs {
     /// Internal PGS iterations per solver iteration.
     #[arg(long, default_value_t = 6)]
     pub pgs_iterations: u32,
+    /// How far apart two shapes may be for the solver to see a (speculative) contact (m).
+    #[arg(long, default_value_t = 0.02)]
+    pub contact_prediction_m: f64,
     /// Simulated seconds per episode.
     #[arg(long, default_value_t = 40.0)]
     pub sim_seconds: f64,
@@ -413,6 +416,7 @@ impl PhysicsArgs {
         c.physics.physics_hz = self.physics_hz;
         c.physics.solver_iterations = self.solver_iterations;
         c.physics.pgs_iterations = self.pgs_iterations;
+        c.physics.contact_prediction_m = self.contact_prediction_m;
         c.task.sim_seconds = self.sim_seconds;
         c.control.steering = !self.no_steering;
         c.learning.iterations = self.revde_iterations;
@@ -508,4 +512,24 @@ pub struct Limits {
 /// those of the configuration files, and an unknown one is an error listing them.
 fn named<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
     s.parse()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `eval` and `bench` repeat the physics defaults as flag defaults: they must stay the
+    /// configuration's.
+    #[test]
+    fn the_physics_flags_default_to_the_configuration_defaults() {
+        let cli = Cli::try_parse_from(["coevo", "bench"]).unwrap();
+        let Command::Bench(args) = cli.command else {
+            panic!("not bench")
+        };
+        let defaults = coevo_common::config::EvalConfig::default();
+        let from_flags = args.physics.to_config();
+        assert_eq!(from_flags.physics, defaults.physics);
+        assert_eq!(from_flags.task.sim_seconds, defaults.task.sim_seconds);
+        assert_eq!(from_flags.learning.iterations, defaults.learning.iterations);
+    }
 }

@@ -99,8 +99,11 @@ impl Scene {
 
         let ground = world.bodies.insert(RigidBodyBuilder::fixed());
         world.colliders.insert_with_parent(
-            ColliderBuilder::cuboid(100.0, 100.0, 1.0)
-                .translation(Vec3::new(0.0, 0.0, -1.0))
+            // The ground is a half-space bounded by z = 0 (science version 4; before, a
+            // 200 x 200 x 2 m box with its top face there): the same plane under the robot, and
+            // a box meets it by its face's vertices instead of a box-box separating-axis test
+            // and clipping (docs/science.md section 10).
+            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vec3::Z))
                 .friction(friction)
                 .restitution(0.0)
                 .collision_groups(ground_group),

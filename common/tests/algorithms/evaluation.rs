@@ -82,7 +82,7 @@ fn the_same_job_gives_the_same_bits_twice_and_in_two_threads() {
     assert_eq!(bits(&x), bits(&a));
     assert_eq!(bits(&y), bits(&a));
     assert_eq!(a.simulations, 40);
-    assert_eq!(a.physics_steps, 40 * 225);
+    assert_eq!(a.physics_steps, 40 * job.config.steps());
     assert_eq!(a.learning_curve.len(), 2);
     assert!(a.post_fitness >= a.pre_fitness);
     assert_eq!(a.science_version, SCIENCE_VERSION);
@@ -181,10 +181,11 @@ fn golden_job() {
     let r = evaluate(&small_job()).unwrap();
     let (pre, post, weights) = bits(&r);
     let digest = weights.iter().fold(0u64, |h, w| h.rotate_left(7) ^ w);
+    // Version 4: 40 Hz physics and a half-space ground (docs/science.md section 10).
     // Version 3: rapier's multibody arithmetic in another order (vendor/rapier3d/PATCHES.md).
     // (Version 2, a hinge in the core's column taking row 220, changed no 2-D body: this job's
     // numbers were version 1's.)
-    assert_eq!(SCIENCE_VERSION, 3);
+    assert_eq!(SCIENCE_VERSION, 4);
     assert_eq!(pre, GOLDEN_PRE, "pre-learning fitness {}", r.pre_fitness);
     assert_eq!(
         post, GOLDEN_POST,
@@ -194,11 +195,12 @@ fn golden_job() {
     assert_eq!(digest, GOLDEN_WEIGHTS);
 }
 
-// Version 3: -0.008267322117207977 and 0.020016836199117587 (version 2: -0.008260579380000545
-// and 0.020016990626211352); the learned weights are the same candidate as version 2's.
-const GOLDEN_PRE: u64 = 0xbf80ee7530f384da;
-const GOLDEN_POST: u64 = 0x3f947f4b2360de8e;
-const GOLDEN_WEIGHTS: u64 = 0x3afd80f0e49e9957;
+// Version 4: -0.011295248814567742 and 0.026066052772975162, another candidate learned (version
+// 3: -0.008267322117207977 and 0.020016836199117587; version 2: -0.008260579380000545 and
+// 0.020016990626211352, the same candidate as version 3's).
+const GOLDEN_PRE: u64 = 0xbf8721f6a211ec29;
+const GOLDEN_POST: u64 = 0x3f9ab10f30c86fa8;
+const GOLDEN_WEIGHTS: u64 = 0x51d6291328b63b1;
 
 #[test]
 fn invalid_jobs_get_clear_errors() {

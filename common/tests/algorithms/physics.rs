@@ -116,9 +116,11 @@ fn check_sanity(name: &str, tree: &BodyTree, shapes: CollisionShapes, brain_seed
             let hinges = layout.hinge_links.len();
             let mut scene = Scene::new(&layout, &config.physics);
             let mut worst = Sanity::default();
+            let hz = u64::from(config.physics.physics_hz);
+            let control_every = hz / u64::from(config.control.control_hz);
             for step in 0..config.steps() {
-                if step % 9 == 0 {
-                    let t = step as f64 / 45.0;
+                if step % control_every == 0 {
+                    let t = step as f64 / hz as f64;
                     let targets: Vec<f64> = (0..hinges)
                         .map(|i| config.physics.joint_range * (3.0 * t + i as f64).sin())
                         .collect();

@@ -441,7 +441,7 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
             }
         }
     }
-    // The finer setting is applied: the smoke runs' 45 Hz and the fine 240 Hz do not give
+    // The finer setting is applied: the smoke runs' 40 Hz and the fine 240 Hz do not give
     // the same fitness for every robot; the caption says the setting and the reproduction.
     assert!(
         fidelity
