@@ -6,9 +6,9 @@ given `coevo` binary:
 
 * `coevo bench --json --no-learning-job`: the evolved set's projected cost of a paper run
   (`paper_run_core_hours`), its median body's real-time factor, and the worst sanity figures
-  over every benchmark body (PHYSICS.md's bounds: penetration < 5 mm, joint gap < 1 mm,
-  speed < 3 m/s, range excess < 0.05 rad), as the median of `--rounds` timings with the
-  settings alternating;
+  over every benchmark body (the bounds of docs/science.md section 10: penetration < 5 mm, joint
+  gap < 1 mm, speed < 3 m/s, range excess < 0.05 rad), as the median of `--rounds` timings with
+  the settings alternating;
 * per seed, `coevo run --preset quick` under that setting, then `coevo fidelity --top 40`: the
   learned robots re-simulated under the fine reference (240 Hz, 4 solver iterations, every box a
   collider): the median ratio of fine to stored fitness and how many robots are within 10%.
@@ -19,11 +19,14 @@ and prints one Markdown table. Usage:
         --settings 45:0.02,30:0.03 --seeds 1,2
 
 The bench is a timing: run it on a quiet machine, and compare settings measured in one
-session only (PHYSICS.md's "plate" probe figures came from another machine). Databases and
-JSON are kept in --out; what is already there is read back, not run again.
+session only; where the machine's speed varies, count instructions instead (`valgrind
+--tool=callgrind` on the same `coevo bench` command), as docs/science.md section 10 does.
+Databases and JSON are kept in --out and read back on a rerun, so an interrupted campaign
+goes on where it stopped; --out remembers the binary (its SHA-256) and refuses another one.
 """
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -50,8 +53,10 @@ def fidelity(coevo, out, hz, prediction, seeds):
     for seed in seeds:
         db = os.path.join(out, f"quick_{tag}_seed{seed}.sqlite")
         done = os.path.join(out, f"quick_{tag}_seed{seed}.done")
+        fid_path = os.path.join(out, f"fidelity_{tag}_seed{seed}.json")
         if not os.path.exists(done):
-            for stale in (db, db + "-wal", db + "-shm"):
+            # A run that did not finish is started again, and its fidelity with it.
+            for stale in (db, db + "-wal", db + "-shm", fid_path):
                 if os.path.exists(stale):
                     os.remove(stale)
             subprocess.run(
@@ -60,13 +65,12 @@ def fidelity(coevo, out, hz, prediction, seeds):
                 check=True,
             )
             open(done, "w").close()
-        fid_path = os.path.join(out, f"fidelity_{tag}_seed{seed}.json")
         run([coevo, "fidelity", "--db", db, "--top", "40", "--json"], fid_path)
         for r in json.load(open(fid_path))["robots"]:
-            if r["stored_fitness"] > 0:
-                ratio = r["fine_fitness"] / r["stored_fitness"]
-                ratios.append(ratio)
-                within += abs(ratio - 1.0) <= 0.1
+            stored, fine = r["stored_fitness"], r["fine_fitness"]
+            if stored > 0:
+                ratios.append(fine / stored)
+            within += abs(fine - stored) <= 0.1 * abs(stored)
             robots += 1
     return {"ratios": ratios, "within": within, "robots": robots}
 
@@ -103,7 +107,21 @@ def main():
     p.add_argument("--bench-runs", type=int, default=3, help="timed runs per body per round")
     p.add_argument("--rounds", type=int, default=3, help="bench rounds, settings alternating")
     a = p.parse_args()
+    if a.rounds < 1 or a.bench_runs < 1:
+        p.error("--rounds and --bench-runs must be at least 1")
     os.makedirs(a.out, exist_ok=True)
+    with open(a.coevo, "rb") as f:
+        binary = hashlib.sha256(f.read()).hexdigest()
+    manifest = os.path.join(a.out, "binary.sha256")
+    if os.path.exists(manifest):
+        with open(manifest) as f:
+            kept = f.read().strip()
+        if kept != binary:
+            p.error(f"{a.out} holds the results of another coevo binary (SHA-256 {kept}); "
+                    "use another --out")
+    else:
+        with open(manifest, "w") as f:
+            f.write(binary + "\n")
     seeds = [int(s) for s in a.seeds.split(",")]
     settings = [(int(h), float(q)) for h, q in (x.split(":") for x in a.settings.split(","))]
     # The learning runs first (their results do not depend on the machine's load), then the

@@ -23,9 +23,9 @@ pub enum SelfCollision {
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
     /// Physics steps per simulated second. 40 since science version 4 (45 before): measured
-    /// with the same sanity figures and as many learned robots within 10% of the fine reference
-    /// as 45, 12% fewer instructions; at 35 and 30 learned gaits exploit the coarse step
-    /// (docs/science.md section 10).
+    /// within the same sanity bounds and with about as many learned robots within 10% of the
+    /// fine reference as 45, for 12% fewer instructions; at 35 and 30 learned gaits exploit the
+    /// coarse step (docs/science.md section 10).
     pub physics_hz: u32,
     /// Solver iterations (substeps) per step.
     pub solver_iterations: u32,
@@ -273,10 +273,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_are_valid_and_the_papers() {
+    fn defaults_are_valid_and_the_studys() {
         let c = EvalConfig::default();
         c.validate().unwrap();
-        assert_eq!(c.steps(), 1800);
+        // 40-s episodes at 40 Hz (science version 4; docs/science.md section 10).
+        assert_eq!(c.steps(), 1600);
         assert_eq!(c.learning.budget(), 280);
     }
 

@@ -526,10 +526,9 @@ mod tests {
         let Command::Bench(args) = cli.command else {
             panic!("not bench")
         };
-        let defaults = coevo_common::config::EvalConfig::default();
-        let from_flags = args.physics.to_config();
-        assert_eq!(from_flags.physics, defaults.physics);
-        assert_eq!(from_flags.task.sim_seconds, defaults.task.sim_seconds);
-        assert_eq!(from_flags.learning.iterations, defaults.learning.iterations);
+        assert_eq!(
+            args.physics.to_config(),
+            coevo_common::config::EvalConfig::default()
+        );
     }
 }

@@ -182,9 +182,11 @@ fn a_servo_in_the_air_settles_near_its_target() {
     config.physics.gravity = 0.0;
     let robot = Robot::new(&tree, &config).unwrap();
     let mut scene = Scene::new(&robot.layout, &config.physics);
+    // Two simulated seconds per target.
+    let two_seconds = 2 * config.physics.physics_hz;
     for target in [0.5, -0.8, 0.9] {
         scene.set_targets(&[target]);
-        for _ in 0..90 {
+        for _ in 0..two_seconds {
             scene.step();
         }
         let angle = scene.hinge_angles()[0];
@@ -195,7 +197,7 @@ fn a_servo_in_the_air_settles_near_its_target() {
     }
     // Beyond the range, the target is clamped to the limit.
     scene.set_targets(&[5.0]);
-    for _ in 0..90 {
+    for _ in 0..two_seconds {
         scene.step();
     }
     let angle = scene.hinge_angles()[0];

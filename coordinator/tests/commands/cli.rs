@@ -230,7 +230,11 @@ fn eval_reports_fitness_position_sanity_and_cost() {
         assert!(out["sanity"][key].as_f64().unwrap() >= 0.0, "{key}");
     }
     assert_eq!(out["simulations"], 1);
-    assert_eq!(out["steps"], 450);
+    // 10 s at the default physics rate.
+    let hz = coevo_common::config::EvalConfig::default()
+        .physics
+        .physics_hz;
+    assert_eq!(out["steps"], 10 * u64::from(hz));
     assert_eq!(out["final_position"].as_array().unwrap().len(), 3);
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
