@@ -43,25 +43,30 @@ def run(cmd, out_path):
     os.replace(out_path + ".part", out_path)
 
 
+def tag(hz, prediction):
+    """The part of a file name that says the setting."""
+    return f"hz{hz}_pred{prediction}"
+
+
 def fidelity(coevo, out, hz, prediction, seeds):
     """The quick runs and their fidelity check: fine / stored fitness of the learned robots."""
-    tag = f"hz{hz}_pred{prediction}"
+    setting = tag(hz, prediction)
     ratios, within, robots = [], 0, 0
-    toml = os.path.join(out, f"{tag}.toml")
+    toml = os.path.join(out, f"{setting}.toml")
     with open(toml, "w") as f:
         f.write(f"[physics]\nphysics_hz = {hz}\ncontact_prediction_m = {prediction}\n")
     for seed in seeds:
-        db = os.path.join(out, f"quick_{tag}_seed{seed}.sqlite")
-        done = os.path.join(out, f"quick_{tag}_seed{seed}.done")
-        fid_path = os.path.join(out, f"fidelity_{tag}_seed{seed}.json")
+        db = os.path.join(out, f"quick_{setting}_seed{seed}.sqlite")
+        done = os.path.join(out, f"quick_{setting}_seed{seed}.done")
+        fid_path = os.path.join(out, f"fidelity_{setting}_seed{seed}.json")
         if not os.path.exists(done):
             # A run that did not finish is started again, and its fidelity with it.
             for stale in (db, db + "-wal", db + "-shm", fid_path):
                 if os.path.exists(stale):
                     os.remove(stale)
             subprocess.run(
-                [coevo, "run", "--preset", "quick", "--seed", str(seed), "--threads", "2",
-                 "--config", toml, "--db", db, "--quiet"],
+                [coevo, "run", "--preset", "quick", "--seed", str(seed), "--config", toml,
+                 "--db", db, "--quiet"],
                 check=True,
             )
             open(done, "w").close()
@@ -77,8 +82,9 @@ def fidelity(coevo, out, hz, prediction, seeds):
 
 def bench(coevo, out, hz, prediction, bench_runs, round_no):
     """One timing of the evolved set and the benchmark robots, with their sanity figures."""
-    tag = f"hz{hz}_pred{prediction}"
-    bench_path = os.path.join(out, f"bench_{tag}_round{round_no}.json")
+    bench_path = os.path.join(
+        out, f"bench_{tag(hz, prediction)}_runs{bench_runs}_round{round_no}.json"
+    )
     run(
         [coevo, "bench", "--json", "--no-learning-job", "--runs", str(bench_runs),
          "--physics-hz", str(hz), "--contact-prediction-m", str(prediction)],

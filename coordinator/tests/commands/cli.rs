@@ -394,6 +394,21 @@ fn bench_reports_the_speed_keys() {
         &["bench", "--robots", "wheelbarrow"],
         "unknown robot `wheelbarrow`",
     );
+    // An out-of-range physics flag names its configuration key and the allowed range.
+    fails_with(
+        &[
+            "bench",
+            "--robots",
+            "plus10",
+            "--contact-prediction-m",
+            "0.5",
+        ],
+        "physics.contact_prediction_m = 0.5 is out of range: (0, 0.1]",
+    );
+    fails_with(
+        &["bench", "--robots", "plus10", "--physics-hz", "44"],
+        "control.control_hz",
+    );
 }
 
 #[test]
