@@ -64,6 +64,11 @@ fn run(cli: Cli) -> Result<()> {
                 brain: args.brain,
                 seed: args.seed,
                 learn: args.learn,
+                threads: args
+                    .threads
+                    .map_or_else(coevo_coordinator::evaluator::available_threads, |n| {
+                        n as usize
+                    }),
                 trajectory: args.trajectory,
                 html: args.html,
                 config: args.physics.to_config(),

@@ -6,11 +6,12 @@ use crate::evaluator::thread_cpu_seconds;
 use crate::robots::random_brain;
 use coevo_common::body::BodyTree;
 use coevo_common::config::EvalConfig;
-use coevo_common::evaluate::{EvalError, evaluate_tree};
+use coevo_common::evaluate::{EvalError, evaluate_tree_with};
 use coevo_common::genotype::brain::{BrainGenotype, LayoutError};
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use coevo_common::scene::Sanity;
 use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate};
+use coevo_worker::spare_threads::SpareThreads;
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,8 @@ pub struct EvalOptions {
     pub seed: u64,
     /// Run the full RevDE job.
     pub learn: bool,
+    /// Threads for the RevDE batches' episodes (same bits for any number).
+    pub threads: usize,
     /// Write the 5 Hz samples here.
     pub trajectory: Option<PathBuf>,
     /// Write the 3-D replay page here.
@@ -111,6 +114,10 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     let robot = Robot::new(&tree, &config)?;
 
     let start = thread_cpu_seconds();
+    // The learning job's batches run on this thread and the pool's others (their CPU time is
+    // added to the cost below).
+    let spare = SpareThreads::new(options.threads.max(1));
+    let threads = spare.job();
     let (weights, pre_fitness, simulations, steps, learned) = if options.learn {
         let learn_seed = derive_seed(
             Seed(options.seed),
@@ -120,7 +127,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
                 individual: 0,
             },
         );
-        let r = evaluate_tree(&tree, &brain, &config, learn_seed, true)?;
+        let r = evaluate_tree_with(&tree, &brain, &config, learn_seed, true, &threads)?;
         (
             r.learned_weights,
             r.pre_fitness,
@@ -134,7 +141,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         let f = e.fitness;
         (w, f, u64::from(robot.hinges() > 0), e.steps, false)
     };
-    let cpu_seconds = thread_cpu_seconds() - start;
+    let cpu_seconds = thread_cpu_seconds() - start + threads.helper_cpu_seconds();
     // Replay the (learned) weights with the sanity probe on, outside the timing, by the
     // evaluation's rules (a body without hinges has fitness 0: docs/science.md section 4); such
     // a body is simulated standing still only for its trajectory and sanity figures.
@@ -175,6 +182,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         "simulations": simulations,
         "steps": steps,
         "cpu_seconds": cpu_seconds,
+        "threads": options.threads.max(1),
         "hinges": robot.hinges(),
         "weights": weights,
         "html_bytes": html_bytes,

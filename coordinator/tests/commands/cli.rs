@@ -276,19 +276,42 @@ fn eval_reports_fitness_position_sanity_and_cost() {
 fn eval_learn_runs_the_learning_job() {
     let dir = tempfile::tempdir().unwrap();
     let tree = plus10(dir.path());
-    let out = ok_json(&[
-        "eval",
-        "--tree",
-        tree.to_str().unwrap(),
-        "--learn",
-        "--revde-iterations",
-        "1",
-        "--sim-seconds",
-        "2",
-        "--json",
-    ]);
+    let learn = |threads: &str| {
+        ok_json(&[
+            "eval",
+            "--tree",
+            tree.to_str().unwrap(),
+            "--learn",
+            "--revde-iterations",
+            "1",
+            "--sim-seconds",
+            "2",
+            "--threads",
+            threads,
+            "--json",
+        ])
+    };
+    let out = learn("1");
     assert_eq!(out["simulations"], 40);
+    assert_eq!(out["threads"], 1);
     assert!(out["fitness"].as_f64().unwrap() >= out["pre_fitness"].as_f64().unwrap());
+    // The batches' episodes on three threads: the same learned brain, bit for bit.
+    let three = learn("3");
+    assert_eq!(three["threads"], 3);
+    for key in [
+        "weights",
+        "fitness",
+        "pre_fitness",
+        "final_position",
+        "steps",
+    ] {
+        assert_eq!(three[key], out[key], "{key} differs on 3 threads");
+    }
+    // No threads is refused, naming the flag.
+    let refused = coevo(&["eval", "--tree", tree.to_str().unwrap(), "--threads", "0"]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("--threads"), "{err}");
 }
 
 #[test]
