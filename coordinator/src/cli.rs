@@ -339,9 +339,10 @@ pub struct EvalArgs {
     /// Run the full learning job (RevDE, 280 simulations by default) and report the best.
     #[arg(long)]
     pub learn: bool,
-    /// Threads for the learning job's simulations (default: every core). Each RevDE batch's
-    /// episodes run on them; the result is the same bits for any number.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    /// With --learn: threads for the learning job's simulations (default: every core). Each
+    /// RevDE batch's episodes run on as many of them as it has episodes; the result is the
+    /// same bits for any number.
+    #[arg(long, requires = "learn", value_parser = clap::value_parser!(u64).range(1..=4096))]
     pub threads: Option<u64>,
     /// Print one JSON object instead of text.
     #[arg(long)]

@@ -49,7 +49,8 @@ pub struct EvalOptions {
     pub seed: u64,
     /// Run the full RevDE job.
     pub learn: bool,
-    /// Threads for the RevDE batches' episodes (same bits for any number).
+    /// With `learn`: threads available to each RevDE batch's episodes (same bits for any
+    /// number).
     pub threads: usize,
     /// Write the 5 Hz samples here.
     pub trajectory: Option<PathBuf>,
@@ -141,7 +142,8 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         let f = e.fitness;
         (w, f, u64::from(robot.hinges() > 0), e.steps, false)
     };
-    let cpu_seconds = thread_cpu_seconds() - start + threads.helper_cpu_seconds();
+    let helper_cpu_seconds = threads.helper_cpu_seconds();
+    let cpu_seconds = thread_cpu_seconds() - start + helper_cpu_seconds;
     // Replay the (learned) weights with the sanity probe on, outside the timing, by the
     // evaluation's rules (a body without hinges has fitness 0: docs/science.md section 4); such
     // a body is simulated standing still only for its trajectory and sanity figures.
@@ -182,7 +184,10 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         "simulations": simulations,
         "steps": steps,
         "cpu_seconds": cpu_seconds,
-        "threads": options.threads.max(1),
+        // With --learn: the threads available to each batch, and the CPU seconds of those
+        // besides this one (included in cpu_seconds).
+        "threads": learned.then_some(options.threads.max(1)),
+        "helper_cpu_seconds": helper_cpu_seconds,
         "hinges": robot.hinges(),
         "weights": weights,
         "html_bytes": html_bytes,

@@ -18,7 +18,8 @@
 //! ([`JobThreads::helper_cpu_seconds`]), so the compute table still sums what a job cost.
 //!
 //! The worker's slots share one pool, and so do the coordinator's local threads (which are
-//! this crate's slots in all but the network: the coordinator links it for this module).
+//! this crate's slots in all but the network: the coordinator links it for this module);
+//! `coevo eval --learn` runs its one job on a pool of its own.
 
 use coevo_common::evaluate::EpisodeRunner;
 use coevo_common::simulate::Episode;

@@ -294,10 +294,16 @@ fn eval_learn_runs_the_learning_job() {
     let out = learn("1");
     assert_eq!(out["simulations"], 40);
     assert_eq!(out["threads"], 1);
+    assert_eq!(out["helper_cpu_seconds"], 0.0, "one thread lends nothing");
     assert!(out["fitness"].as_f64().unwrap() >= out["pre_fitness"].as_f64().unwrap());
-    // The batches' episodes on three threads: the same learned brain, bit for bit.
+    // The batches' episodes on three threads: other threads did part of the work, and the
+    // learned brain is the same, bit for bit.
     let three = learn("3");
     assert_eq!(three["threads"], 3);
+    assert!(
+        three["helper_cpu_seconds"].as_f64().unwrap() > 0.0,
+        "{three}"
+    );
     for key in [
         "weights",
         "fitness",
@@ -307,11 +313,25 @@ fn eval_learn_runs_the_learning_job() {
     ] {
         assert_eq!(three[key], out[key], "{key} differs on 3 threads");
     }
-    // No threads is refused, naming the flag.
-    let refused = coevo(&["eval", "--tree", tree.to_str().unwrap(), "--threads", "0"]);
-    assert!(!refused.status.success());
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert!(err.contains("--threads"), "{err}");
+    // No threads is refused, and so are threads without learning, naming the flag.
+    for args in [&["--learn", "--threads", "0"][..], &["--threads", "2"][..]] {
+        let mut cmd = vec!["eval", "--tree", tree.to_str().unwrap()];
+        cmd.extend_from_slice(args);
+        let refused = coevo(&cmd);
+        assert!(!refused.status.success(), "{args:?} accepted");
+        let err = String::from_utf8_lossy(&refused.stderr);
+        assert!(err.contains("--threads"), "{args:?}: {err}");
+    }
+    // Without learning there is no pool to report.
+    let once = ok_json(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--sim-seconds",
+        "2",
+        "--json",
+    ]);
+    assert!(once["threads"].is_null(), "{once}");
 }
 
 #[test]
