@@ -115,11 +115,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     let robot = Robot::new(&tree, &config)?;
 
     let start = thread_cpu_seconds();
-    // The learning job's batches run on this thread and the pool's others (their CPU time is
-    // added to the cost below).
-    let spare = SpareThreads::new(options.threads.max(1));
-    let threads = spare.job();
-    let (weights, pre_fitness, simulations, steps, learned) = if options.learn {
+    let (weights, pre_fitness, simulations, steps, helper_cpu_seconds) = if options.learn {
         let learn_seed = derive_seed(
             Seed(options.seed),
             StreamId {
@@ -128,21 +124,24 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
                 individual: 0,
             },
         );
+        // The learning job's batches run on this thread and the pool's others, whose CPU time
+        // is added to the cost.
+        let threads = SpareThreads::new(options.threads.max(1)).job();
         let r = evaluate_tree_with(&tree, &brain, &config, learn_seed, true, &threads)?;
         (
             r.learned_weights,
             r.pre_fitness,
             r.simulations,
             r.physics_steps,
-            true,
+            threads.helper_cpu_seconds(),
         )
     } else {
         let w = robot.brain.extract(&brain);
         let e = simulate(&robot, &w, &config, Probe::default());
         let f = e.fitness;
-        (w, f, u64::from(robot.hinges() > 0), e.steps, false)
+        (w, f, u64::from(robot.hinges() > 0), e.steps, 0.0)
     };
-    let helper_cpu_seconds = threads.helper_cpu_seconds();
+    let learned = options.learn;
     let cpu_seconds = thread_cpu_seconds() - start + helper_cpu_seconds;
     // Replay the (learned) weights with the sanity probe on, outside the timing, by the
     // evaluation's rules (a body without hinges has fitness 0: docs/science.md section 4); such
