@@ -4,8 +4,8 @@
 //! of its boxes' (colliders carry no mass, so the `plate` model keeps the full inertia); every
 //! hinge a multibody revolute joint (reduced coordinates: it cannot come apart) with a
 //! force-based position servo, a hard range and contacts between its two links disabled.
-//! Impulse joints were measured instead: cheaper per step, but no setting kept the links within
-//! the 1 mm joint-gap bound (docs/science.md section 10).
+//! Impulse joints were measured as an alternative: cheaper per step, but no setting measured
+//! kept the links within the 1 mm joint-gap bound (docs/science.md section 10).
 
 use super::layout::{Layout, Mat3, Part, Vec3 as V3};
 use crate::config::{PhysicsConfig, SelfCollision};
