@@ -114,6 +114,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     config.validate().map_err(EvalError::Config)?;
     let robot = Robot::new(&tree, &config)?;
 
+    let thread_count = options.threads.max(1);
     let start = thread_cpu_seconds();
     let (weights, pre_fitness, simulations, steps, helper_cpu_seconds) = if options.learn {
         let learn_seed = derive_seed(
@@ -126,7 +127,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         );
         // The learning job's batches run on this thread and the pool's others, whose CPU time
         // is added to the cost.
-        let threads = SpareThreads::new(options.threads.max(1)).job();
+        let threads = SpareThreads::new(thread_count).job();
         let r = evaluate_tree_with(&tree, &brain, &config, learn_seed, true, &threads)?;
         (
             r.learned_weights,
@@ -185,7 +186,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
         "cpu_seconds": cpu_seconds,
         // With --learn: the threads available to each batch, and the CPU seconds of those
         // besides this one (included in cpu_seconds).
-        "threads": learned.then_some(options.threads.max(1)),
+        "threads": learned.then_some(thread_count),
         "helper_cpu_seconds": helper_cpu_seconds,
         "hinges": robot.hinges(),
         "weights": weights,
