@@ -1,28 +1,33 @@
 #!/usr/bin/env python3
-"""What a coarser physics setting buys and what it costs (docs/science.md section 10).
+"""The cost-against-error curve of physics settings (docs/science.md section 11).
 
-For each setting (physics rate in Hz and speculative contact distance in m) this runs, with the
-given `coevo` binary:
+For each setting (a name and physics configuration keys) and each seed, this runs with the given
+`coevo` binary:
 
-* `coevo bench --json --no-learning-job`: the evolved set's projected cost of a paper run
-  (`paper_run_core_hours`), its median body's real-time factor, and the worst sanity figures
-  over every benchmark body (the bounds of docs/science.md section 10: penetration < 5 mm, joint
-  gap < 1 mm, speed < 3 m/s, range excess < 0.05 rad), as the median of `--rounds` timings with
-  the settings alternating;
-* per seed, `coevo run --preset quick` under that setting, then `coevo fidelity --top 40`: the
-  learned robots re-simulated under the fine reference (240 Hz, 4 solver iterations, every box a
-  collider): the median ratio of fine to stored fitness and how many robots are within 10%.
+* `coevo run --preset quick` under that setting (the robots *learned* under it; `--preset`);
+* `coevo fidelity --sample final --json`: every robot of the run's final population simulated
+  again under the converged reference (the model, armature included, stays the run's), the
+  chaos floor (the run's own setting, the robot nudged 1 µm at spawn), and for
+  `--reference-error-robots` of them the reference's own error;
 
-and prints one Markdown table. Usage:
+then, setting by setting with the rounds alternating, `coevo bench --json --no-learning-job`
+for the projected cost of a paper run (`paper_run_core_hours`). It prints one Markdown table:
+pooled over the seeds, the median and 90th percentile of |reference - stored| (m), Spearman's
+rank correlation of stored and reference fitness (pooled, and the range over seeds), the chaos
+floor, the quick runs' CPU seconds, `paper_run_core_hours`, and whether the setting meets the
+criterion (median at most --max-median, Spearman at least --min-spearman). Usage:
 
-    python3 tools/physics_settings.py --coevo target/release/coevo --out /tmp/settings \
-        --settings 45:0.02,30:0.03 --seeds 1,2
+    python3 tools/physics_settings.py --coevo target/release/coevo --out /tmp/settings \\
+        --setting a40 physics_hz=40 armature=0.002 multibody_damping=0 \\
+        --setting a80 physics_hz=80 armature=0.002 multibody_damping=0 --seeds 1,2,3
 
-The bench is a timing: run it on a quiet machine, and compare settings measured in one
-session only; where the machine's speed varies, count instructions instead (`valgrind
---tool=callgrind` on the same `coevo bench` command), as docs/science.md section 10 does.
-Databases and JSON are kept in --out and read back on a rerun, so an interrupted campaign
-goes on where it stopped; --out remembers the binary (its SHA-256) and refuses another one.
+(the study's model: its armature, no hidden damping; docs/science.md sections 10 and 11)
+
+Keys are those of `[physics]` in a configuration file. The bench is a timing: compare settings
+measured in one session on a quiet machine only. Everything is kept in --out (databases as
+db/NAME_sSEED.sqlite, fidelity as fid/NAME_sSEED.json, timings as bench/NAME_rROUND.json) and
+read back on a rerun, so an interrupted campaign goes on where it stopped; --out remembers the
+binary (its SHA-256) and refuses another one.
 """
 
 import argparse
@@ -33,8 +38,48 @@ import statistics
 import subprocess
 import sys
 
+# `coevo bench` flag of each physics key it can set.
+BENCH_FLAGS = {
+    "physics_hz": "--physics-hz",
+    "solver_iterations": "--solver-iterations",
+    "pgs_iterations": "--pgs-iterations",
+    "collision_shapes": "--collision",
+    "contact_prediction_m": "--contact-prediction-m",
+    "contact_recycling": "--contact-recycling",
+    "armature": "--armature",
+    "multibody_damping": "--multibody-damping",
+}
 
-def run(cmd, out_path):
+
+def parse_value(text):
+    """A TOML value of a key=value pair: a number, true/false, or a string."""
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    return repr(v)
+
+
+def bench_value(v):
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    return str(v)
+
+
+def capture(cmd, out_path):
     """Runs `cmd`, writing its standard output to `out_path` (kept: a rerun reads it back)."""
     if os.path.exists(out_path) and os.path.getsize(out_path) > 0:
         return
@@ -43,116 +88,149 @@ def run(cmd, out_path):
     os.replace(out_path + ".part", out_path)
 
 
-def tag(hz, prediction):
-    """The part of a file name that says the setting."""
-    return f"hz{hz}_pred{prediction}"
+def ranks(xs):
+    order = sorted(range(len(xs)), key=lambda i: xs[i])
+    r = [0.0] * len(xs)
+    i = 0
+    while i < len(order):
+        j = i
+        while j + 1 < len(order) and xs[order[j + 1]] == xs[order[i]]:
+            j += 1
+        for k in order[i:j + 1]:
+            r[k] = (i + j) / 2 + 1
+        i = j + 1
+    return r
 
 
-def fidelity(coevo, out, hz, prediction, seeds):
-    """The quick runs and their fidelity check: fine / stored fitness of the learned robots."""
-    setting = tag(hz, prediction)
-    ratios, within, robots = [], 0, 0
-    toml = os.path.join(out, f"{setting}.toml")
+def spearman(xs, ys):
+    """Pearson's correlation of the average ranks (as coevo and SciPy compute it)."""
+    if len(xs) < 2:
+        return float("nan")
+    a, b = ranks(xs), ranks(ys)
+    ma, mb = statistics.fmean(a), statistics.fmean(b)
+    sab = sum((x - ma) * (y - mb) for x, y in zip(a, b))
+    saa = sum((x - ma) ** 2 for x in a)
+    sbb = sum((y - mb) ** 2 for y in b)
+    return sab / (saa * sbb) ** 0.5 if saa > 0 and sbb > 0 else float("nan")
+
+
+def quantile(xs, q):
+    """Type-7 quantile (NumPy's default), as coevo computes it."""
+    v = sorted(xs)
+    h = (len(v) - 1) * q
+    lo, hi = int(h // 1), int(-(-h // 1))
+    return v[lo] + (h - lo) * (v[hi] - v[lo])
+
+
+def learn(a, name, keys, seed):
+    """The quick run of one setting and seed, and its fidelity check."""
+    db = os.path.join(a.out, "db", f"{name}_s{seed}.sqlite")
+    done = db + ".done"
+    toml = os.path.join(a.out, "cfg", f"{name}.toml")
     with open(toml, "w") as f:
-        f.write(f"[physics]\nphysics_hz = {hz}\ncontact_prediction_m = {prediction}\n")
-    for seed in seeds:
-        db = os.path.join(out, f"quick_{setting}_seed{seed}.sqlite")
-        done = os.path.join(out, f"quick_{setting}_seed{seed}.done")
-        fid_path = os.path.join(out, f"fidelity_{setting}_seed{seed}.json")
-        if not os.path.exists(done):
-            # A run that did not finish is started again, and its fidelity with it.
-            for stale in (db, db + "-wal", db + "-shm", fid_path):
-                if os.path.exists(stale):
-                    os.remove(stale)
-            subprocess.run(
-                [coevo, "run", "--preset", "quick", "--seed", str(seed), "--config", toml,
-                 "--db", db, "--quiet"],
-                check=True,
-            )
-            open(done, "w").close()
-        run([coevo, "fidelity", "--db", db, "--top", "40", "--json"], fid_path)
-        for r in json.load(open(fid_path))["robots"]:
-            stored, fine = r["stored_fitness"], r["fine_fitness"]
-            if stored > 0:
-                ratios.append(fine / stored)
-            within += abs(fine - stored) <= 0.1 * abs(stored)
-            robots += 1
-    return {"ratios": ratios, "within": within, "robots": robots}
+        f.write("[physics]\n" + "".join(f"{k} = {toml_value(v)}\n" for k, v in keys.items()))
+    fid = os.path.join(a.out, "fid", f"{name}_s{seed}.json")
+    if not os.path.exists(done):
+        # A run that did not finish is started again, and its fidelity with it.
+        for stale in (db, db + "-wal", db + "-shm", fid):
+            if os.path.exists(stale):
+                os.remove(stale)
+        subprocess.run(
+            [a.coevo, "run", "--preset", a.preset, "--seed", str(seed), "--config", toml,
+             "--db", db, "--threads", str(a.threads), "--quiet"],
+            check=True,
+        )
+        open(done, "w").close()
+    capture([a.coevo, "fidelity", "--db", db, "--sample", "final", "--threads",
+             str(a.threads), "--reference-error-robots", str(a.reference_error_robots),
+             "--json"], fid)
+    status = json.loads(subprocess.run([a.coevo, "status", "--db", db, "--json"],
+                                       check=True, capture_output=True, text=True).stdout)
+    return json.load(open(fid)), status
 
 
-def bench(coevo, out, hz, prediction, bench_runs, round_no):
-    """One timing of the evolved set and the benchmark robots, with their sanity figures."""
-    bench_path = os.path.join(
-        out, f"bench_{tag(hz, prediction)}_runs{bench_runs}_round{round_no}.json"
-    )
-    run(
-        [coevo, "bench", "--json", "--no-learning-job", "--runs", str(bench_runs),
-         "--physics-hz", str(hz), "--contact-prediction-m", str(prediction)],
-        bench_path,
-    )
-    b = json.load(open(bench_path))
-    bodies = b["evolved"]["bodies"] + b["bodies"]
-    worst = {k: max(x["sanity"][k] for x in bodies) for k in bodies[0]["sanity"]}
-    return {
-        "core_hours": b["paper_run_core_hours"],
-        "median_rt": b["evolved"]["realtime_factor_median"],
-        "penetration_mm": worst["max_penetration_m"] * 1e3,
-        "gap_um": worst["max_joint_gap_m"] * 1e6,
-        "speed": worst["max_body_speed_mps"],
-        "range": worst["max_range_excess_rad"],
-        "invalid": sum(x["invalid"] for x in bodies),
-    }
+def cpu_seconds(status):
+    """The quick run's CPU seconds, from `coevo status --json`."""
+    return status["cpu_seconds"]
+
+
+def bench(a, name, keys, round_no):
+    path = os.path.join(a.out, "bench", f"{name}_r{round_no}.json")
+    flags = []
+    for k, v in keys.items():
+        if k not in BENCH_FLAGS:
+            sys.exit(f"coevo bench has no flag for physics key {k}")
+        flags += [BENCH_FLAGS[k], bench_value(v)]
+    capture([a.coevo, "bench", "--json", "--no-learning-job", "--runs", str(a.bench_runs)]
+            + flags, path)
+    return json.load(open(path))["paper_run_core_hours"]
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--coevo", required=True, help="the coevo binary")
     p.add_argument("--out", required=True, help="a directory for databases and JSON")
-    p.add_argument("--settings", default="45:0.02,30:0.03", help="HZ:PREDICTION,...")
-    p.add_argument("--seeds", default="1", help="quick-run seeds, comma-separated")
+    p.add_argument("--setting", nargs="+", action="append", required=True,
+                   metavar=("NAME", "KEY=VALUE"), help="a setting: its name, then [physics] keys")
+    p.add_argument("--seeds", default="1,2,3", help="quick-run seeds, comma-separated")
+    p.add_argument("--preset", default="quick", help="the runs' preset (smoke: a try-out)")
+    p.add_argument("--threads", type=int, default=1, help="threads of each run and check")
+    p.add_argument("--reference-error-robots", type=int, default=0,
+                   help="robots per run also simulated twice as finely as the reference")
     p.add_argument("--bench-runs", type=int, default=3, help="timed runs per body per round")
     p.add_argument("--rounds", type=int, default=3, help="bench rounds, settings alternating")
+    p.add_argument("--max-median", type=float, default=0.005, help="criterion: median |d| (m)")
+    p.add_argument("--min-spearman", type=float, default=0.97, help="criterion: Spearman")
     a = p.parse_args()
-    if a.rounds < 1 or a.bench_runs < 1:
-        p.error("--rounds and --bench-runs must be at least 1")
-    os.makedirs(a.out, exist_ok=True)
+    for sub in ("db", "cfg", "fid", "bench"):
+        os.makedirs(os.path.join(a.out, sub), exist_ok=True)
     with open(a.coevo, "rb") as f:
         binary = hashlib.sha256(f.read()).hexdigest()
     manifest = os.path.join(a.out, "binary.sha256")
     if os.path.exists(manifest):
-        with open(manifest) as f:
-            kept = f.read().strip()
+        kept = open(manifest).read().strip()
         if kept != binary:
             p.error(f"{a.out} holds the results of another coevo binary (SHA-256 {kept}); "
                     "use another --out")
     else:
-        with open(manifest, "w") as f:
-            f.write(binary + "\n")
+        open(manifest, "w").write(binary + "\n")
     seeds = [int(s) for s in a.seeds.split(",")]
-    settings = [(int(h), float(q)) for h, q in (x.split(":") for x in a.settings.split(","))]
-    # The learning runs first (their results do not depend on the machine's load), then the
-    # timings, settings alternating round by round so that a drift in the machine's speed
-    # touches all of them alike; each figure is the median over the rounds.
-    fid = [fidelity(a.coevo, a.out, h, q, seeds) for h, q in settings]
-    timings = [[] for _ in settings]
+    settings = []
+    for s in a.setting:
+        keys = {}
+        for kv in s[1:]:
+            k, _, v = kv.partition("=")
+            keys[k] = parse_value(v)
+        settings.append((s[0], keys))
+
+    # The learning runs and checks first (their results do not depend on the machine's load),
+    # then the timings, settings alternating round by round.
+    learned = {name: [learn(a, name, keys, seed) for seed in seeds] for name, keys in settings}
+    hours = {name: [] for name, _ in settings}
     for round_no in range(a.rounds):
-        for i, (h, q) in enumerate(settings):
-            timings[i].append(bench(a.coevo, a.out, h, q, a.bench_runs, round_no))
-    base = statistics.median(t["core_hours"] for t in timings[0])
-    print("| physics_hz | contact_prediction_m | paper_run_core_hours | vs first | median body "
-          "| worst penetration | joint gap | speed | range excess | invalid | fine / stored "
-          "(median) | within 10% |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for (h, q), f, ts in zip(settings, fid, timings):
-        hours = statistics.median(t["core_hours"] for t in ts)
-        rt = statistics.median(t["median_rt"] for t in ts)
-        w = {k: max(t[k] for t in ts) for k in ("penetration_mm", "gap_um", "speed", "range")}
-        invalid = max(t["invalid"] for t in ts)
-        ratio = statistics.median(f["ratios"]) if f["ratios"] else float("nan")
-        print(f"| {h} | {q} | {hours:.2f} | {base / hours:.2f}x | {rt:.0f}x | "
-              f"{w['penetration_mm']:.2f} mm | {w['gap_um']:.3f} µm | {w['speed']:.2f} m/s | "
-              f"{w['range']:.4f} rad | {invalid} | {ratio:.3f} | {f['within']} of "
-              f"{f['robots']} |")
+        for name, keys in settings:
+            hours[name].append(bench(a, name, keys, round_no))
+
+    print("| setting | seeds | robots | median abs. diff. (m) | 90th pct. (m) | Spearman "
+          "(pooled; per seed) | chaos floor median (m) | quick-run CPU s | "
+          "paper_run_core_hours | meets the criterion |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name, keys in settings:
+        robots = [r for fid, _ in learned[name] for r in fid["robots"]]
+        diffs = [abs(r["difference"]) for r in robots]
+        stored = [r["stored_fitness"] for r in robots]
+        ref = [r["reference_fitness"] for r in robots]
+        chaos = [abs(r["nudged_fitness"] - r["replayed_fitness"]) for r in robots]
+        per_seed = [fid["summary"]["spearman"] for fid, _ in learned[name]]
+        per_seed = [x for x in per_seed if x is not None]
+        med, p90, rho = statistics.median(diffs), quantile(diffs, 0.9), spearman(stored, ref)
+        cpu = statistics.fmean(cpu_seconds(st) for _, st in learned[name])
+        h = statistics.median(hours[name])
+        meets = "yes" if med <= a.max_median and rho >= a.min_spearman else "no"
+        print(f"| {name} ({', '.join(f'{k}={v}' for k, v in keys.items())}) | {len(seeds)} | "
+              f"{len(robots)} | {med:.4f} | {p90:.4f} | {rho:.3f}; "
+              f"{min(per_seed):.2f} to {max(per_seed):.2f} | {statistics.median(chaos):.4f} | "
+              f"{cpu:.0f} | {h:.2f} | {meets} |")
     return 0
 
 

@@ -38,6 +38,27 @@ pub struct PhysicsConfig {
     /// on the "+" robot but lets the 25-module salamander sink 16 mm (0.01: 11 mm), beyond the
     /// 5 mm sanity bound.
     pub contact_prediction_m: f64,
+    /// rapier's contact recycling: a contact pair whose relative pose moved less than 0.05 m
+    /// since its last full narrow-phase update keeps its contact points instead of computing
+    /// them again. On (rapier's default) in every science version so far; the fidelity
+    /// reference turns it off: its tolerance is absolute, so a finer step recycles for longer
+    /// (docs/science.md sections 10 and 11). The half-space ground's pairs are never recycled
+    /// (its bounding box is infinite), robot-robot pairs are.
+    pub contact_recycling: bool,
+    /// Reflected rotor inertia added to each hinge's joint-space inertia (kg m^2), MuJoCo's
+    /// `armature`: the study's model (Revolve2 1.2.4) sets 0.002; science versions 1 to 4 have
+    /// 0 (docs/science.md section 10).
+    pub armature: f64,
+    /// Viscous damping on every angular degree of freedom of the robot's multibody (N m s /
+    /// rad): on each hinge, besides the servo's `servo_kd`, and on the core's rotation against
+    /// the world. rapier puts 0.1 on every one "for stability", and science versions 1 to 4
+    /// keep it (the default here, so their results stay bit for bit): each hinge's damping is
+    /// then 0.15 instead of the study's 0.05, and the core's rotation is braked by a drag no
+    /// robot has. Found by the servo's analytic step response
+    /// (common/tests/physics_analytic.rs); the study's MuJoCo model has none, and 0 is the
+    /// model the next science version takes with a rate chosen by measurement
+    /// (docs/science.md sections 10 and 11).
+    pub multibody_damping: f64,
     /// Whether non-adjacent robot parts collide.
     pub self_collision: SelfCollision,
     /// Friction of the ground and of robot parts.
@@ -62,6 +83,9 @@ impl Default for PhysicsConfig {
             pgs_iterations: 6,
             collision_shapes: CollisionShapes::Plate,
             contact_prediction_m: 0.02,
+            contact_recycling: true,
+            armature: 0.0,
+            multibody_damping: 0.1,
             self_collision: SelfCollision::Nonadjacent,
             friction: 1.0,
             servo_kp: 1.0,
@@ -184,6 +208,18 @@ impl EvalConfig {
             p.contact_prediction_m,
             "(0, 0.1]",
         )?;
+        check(
+            nonneg(p.armature) && p.armature <= 1.0,
+            "physics.armature",
+            p.armature,
+            "[0, 1] kg m^2",
+        )?;
+        check(
+            nonneg(p.multibody_damping) && p.multibody_damping <= 100.0,
+            "physics.multibody_damping",
+            p.multibody_damping,
+            "[0, 100] N m s / rad",
+        )?;
         check(nonneg(p.servo_kp), "physics.servo_kp", p.servo_kp, ">= 0")?;
         check(nonneg(p.servo_kd), "physics.servo_kd", p.servo_kd, ">= 0")?;
         check(
@@ -276,8 +312,17 @@ mod tests {
     fn defaults_are_valid_and_the_studys() {
         let c = EvalConfig::default();
         c.validate().unwrap();
-        // 40-s episodes at 40 Hz (science version 4; docs/science.md section 10).
+        // 40-s episodes at 40 Hz (science version 4; docs/science.md section 10), rapier's
+        // multibody damping kept, no armature, contact recycling on.
         assert_eq!(c.steps(), 1600);
+        assert_eq!(
+            (
+                c.physics.multibody_damping,
+                c.physics.armature,
+                c.physics.contact_recycling
+            ),
+            (0.1, 0.0, true)
+        );
         assert_eq!(c.learning.budget(), 280);
     }
 
@@ -289,6 +334,16 @@ mod tests {
         let mut c = EvalConfig::default();
         c.task.reach_radius = -1.0;
         assert!(c.validate().unwrap_err().contains("task.reach_radius"));
+        let mut c = EvalConfig::default();
+        c.physics.armature = -0.002;
+        assert!(c.validate().unwrap_err().contains("physics.armature"));
+        let mut c = EvalConfig::default();
+        c.physics.multibody_damping = f64::NAN;
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .contains("physics.multibody_damping")
+        );
         let e =
             serde_json::from_str::<EvalConfig>(r#"{"physics": {"physics_hertz": 3}}"#).unwrap_err();
         assert!(e.to_string().contains("physics_hertz"), "{e}");

@@ -169,12 +169,13 @@ fn write_link(
         Some(j) => {
             let _ = writeln!(
                 out,
-                "{pad}  <joint name=\"hinge{}\" type=\"hinge\" pos=\"{}\" axis=\"{}\" range=\"{} {}\"/>",
+                "{pad}  <joint name=\"hinge{}\" type=\"hinge\" pos=\"{}\" axis=\"{}\" range=\"{} {}\" armature=\"{}\"/>",
                 j.hinge,
                 fmt3(mat_vec(&inv, sub(j.anchor, link.origin))),
                 fmt3(mat_vec(&inv, j.axis)),
                 -physics.joint_range,
-                physics.joint_range
+                physics.joint_range,
+                physics.armature
             );
         }
     }

@@ -108,23 +108,46 @@ pub fn resimulate(
     probe: Probe,
 ) -> Result<Resimulation, LayoutError> {
     let robot = Robot::new(tree, config)?;
+    Ok(resimulate_robot(&robot, weights, config, probe))
+}
+
+/// [`resimulate`] with the whole robot moved by `offset` (m) at spawn: a perturbation no
+/// setting can be blamed for, whose effect on the fitness is the chaos floor of a fidelity
+/// check (docs/science.md section 11). The steering sides are those of the unmoved robot.
+pub fn resimulate_displaced(
+    tree: &BodyTree,
+    weights: &[f64],
+    config: &EvalConfig,
+    offset: [f64; 3],
+) -> Result<Resimulation, LayoutError> {
+    let mut robot = Robot::new(tree, config)?;
+    robot.layout = robot.layout.translated(offset);
+    Ok(resimulate_robot(&robot, weights, config, Probe::default()))
+}
+
+fn resimulate_robot(
+    robot: &Robot,
+    weights: &[f64],
+    config: &EvalConfig,
+    probe: Probe,
+) -> Resimulation {
     if robot.hinges() == 0 {
-        return Ok(Resimulation {
+        return Resimulation {
             fitness: 0.0,
             displacement: 0.0,
             hinges: 0,
             episode: None,
-        });
+        };
     }
-    let episode = simulate(&robot, weights, config, probe);
+    let episode = simulate(robot, weights, config, probe);
     let first = episode.samples.first().map_or([0.0; 3], |s| s.position);
     let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
-    Ok(Resimulation {
+    Resimulation {
         fitness: episode.fitness,
         displacement: (last[0] - first[0]).hypot(last[1] - first[1]),
         hinges: robot.hinges(),
         episode: Some(episode),
-    })
+    }
 }
 
 /// Simulates `robot` driven by the weight vector `weights` (its brain layout's order).
@@ -138,19 +161,77 @@ pub fn simulate_with(
     weights: &[f64],
     config: &EvalConfig,
     probe: Probe,
+    observe: impl FnMut(u64, &Scene),
+) -> Episode {
+    let control_dt = 1.0 / f64::from(config.control.control_hz);
+    let range = config.physics.joint_range;
+    let mut cpg = Cpg::new(&robot.brain, weights, config.control.cpg_initial_state);
+    let mut outputs = vec![0.0; cpg.len()];
+    let control = |scene: &Scene, tracker: &TargetTracker, targets: &mut [f64]| {
+        cpg.outputs(&mut outputs);
+        let p = scene.core_position();
+        let damp = if config.control.steering {
+            tracker.current().and_then(|t| {
+                steering(
+                    [p[0], p[1]],
+                    tracker.waypoint(),
+                    t,
+                    config.control.steering_power,
+                )
+            })
+        } else {
+            None
+        };
+        for (i, target) in targets.iter_mut().enumerate() {
+            let g = match damp {
+                Some((side, g)) if robot.sides[i] == side => g,
+                _ => 1.0,
+            };
+            *target = outputs[i] * range * g;
+        }
+        cpg.step(control_dt);
+    };
+    run_episode(robot, config, probe, control, observe)
+}
+
+/// Drives `robot` open loop: at control step k every hinge's servo target is `targets[k]`
+/// (rad, one per hinge in brain order, as [`Episode::targets`] records them), the last row
+/// held once they run out. No CPG and no steering: the same targets drive the same body in
+/// another engine (`coevo eval --targets`, `tools/engine_cost.py`).
+pub fn simulate_open_loop(
+    robot: &Robot,
+    targets: &[Vec<f64>],
+    config: &EvalConfig,
+    probe: Probe,
+) -> Episode {
+    let mut k = 0;
+    let control = |_: &Scene, _: &TargetTracker, out: &mut [f64]| {
+        if let Some(row) = targets.get(k).or(targets.last()) {
+            for (o, t) in out.iter_mut().zip(row) {
+                *o = *t;
+            }
+        }
+        k += 1;
+    };
+    run_episode(robot, config, probe, control, |_, _| {})
+}
+
+/// The episode loop: `control(scene, tracker, targets)` sets the servo targets at every
+/// control step, `observe(step, scene)` sees every physics step.
+fn run_episode(
+    robot: &Robot,
+    config: &EvalConfig,
+    probe: Probe,
+    mut control: impl FnMut(&Scene, &TargetTracker, &mut [f64]),
     mut observe: impl FnMut(u64, &Scene),
 ) -> Episode {
     let physics_hz = u64::from(config.physics.physics_hz);
     let control_every = physics_hz / u64::from(config.control.control_hz);
     let sample_every = physics_hz / u64::from(config.task.sample_hz);
     let total = config.steps();
-    let control_dt = 1.0 / f64::from(config.control.control_hz);
-    let range = config.physics.joint_range;
 
     let mut scene = Scene::new(&robot.layout, &config.physics);
-    let mut cpg = Cpg::new(&robot.brain, weights, config.control.cpg_initial_state);
-    let mut outputs = vec![0.0; cpg.len()];
-    let mut targets = vec![0.0; cpg.len()];
+    let mut targets = vec![0.0; robot.hinges()];
     let mut tracker = TargetTracker::new(&config.task);
     let mut samples = Vec::with_capacity((total / sample_every + 2) as usize);
     let mut sanity = probe.sanity.then(Sanity::default);
@@ -176,32 +257,11 @@ pub fn simulate_with(
             break;
         }
         if step % control_every == 0 {
-            cpg.outputs(&mut outputs);
-            let p = scene.core_position();
-            let damp = if config.control.steering {
-                tracker.current().and_then(|t| {
-                    steering(
-                        [p[0], p[1]],
-                        tracker.waypoint(),
-                        t,
-                        config.control.steering_power,
-                    )
-                })
-            } else {
-                None
-            };
-            for (i, target) in targets.iter_mut().enumerate() {
-                let g = match damp {
-                    Some((side, g)) if robot.sides[i] == side => g,
-                    _ => 1.0,
-                };
-                *target = outputs[i] * range * g;
-            }
+            control(&scene, &tracker, &mut targets);
             scene.set_targets(&targets);
             if probe.targets {
                 recorded.push(targets.clone());
             }
-            cpg.step(control_dt);
         }
         scene.step();
         steps += 1;

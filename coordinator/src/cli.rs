@@ -43,9 +43,12 @@ pub enum Command {
     /// Export stored results.
     #[command(subcommand)]
     Export(ExportCommand),
-    /// Re-simulate the best robots of each run with their learned brains under the run's own
-    /// physics (the stored fitness must be reproduced bit for bit) and under a finer setting,
-    /// and print both fitnesses and displacements and the median ratio fine / stored.
+    /// Re-simulate the robots selection ranks (each run's final population, or its N best)
+    /// with their learned brains: under the run's own physics (the stored fitness must be
+    /// reproduced bit for bit), nudged 1 µm at spawn (the chaos floor), under the converged
+    /// reference and, for some, twice as finely (the reference's own error); print each
+    /// robot's fitnesses and, in fitness units, the median and 90th percentile of
+    /// |reference - stored| and Spearman's rank correlation (docs/science.md section 11).
     Fidelity {
         /// The database.
         #[arg(long)]
@@ -53,18 +56,24 @@ pub enum Command {
         /// One run (default: every run).
         #[arg(long)]
         run: Option<i64>,
-        /// The best robots (valid, with hinges) of each run.
+        /// Which robots: final (every robot, valid and with hinges, of each run's final
+        /// population: what selection ranks) or top (each run's --top best over all
+        /// generations).
+        #[arg(long, default_value = "final", value_parser = ["final", "top"])]
+        sample: String,
+        /// With --sample top: the best robots (valid, with hinges) of each run (default 10).
+        #[arg(long)]
+        top: Option<usize>,
+        /// Robots of the sample (evenly spread) also simulated at twice the reference's rate
+        /// and iterations, for the reference's own error (0: none; each costs 4 references).
         #[arg(long, default_value_t = 10)]
-        top: usize,
-        /// The finer setting's physics rate (Hz; the control rate must divide it).
-        #[arg(long, default_value_t = 240)]
-        physics_hz: u32,
-        /// The finer setting's solver iterations.
-        #[arg(long, default_value_t = 4)]
-        solver_iterations: u32,
-        /// The finer setting's colliders: full (every box) or plate.
-        #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
-        collision: CollisionShapes,
+        reference_error_robots: usize,
+        /// Threads (default: every core; the result is the same for any number).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+        threads: Option<u64>,
+        /// The reference's numerical settings (the model, armature included, stays the run's).
+        #[command(flatten)]
+        reference: ReferenceArgs,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -113,19 +122,39 @@ pub enum Command {
         /// How many best robots to draw per condition.
         #[arg(long, default_value_t = 10)]
         best: usize,
-        /// How many best robots per condition the Fidelity section simulates again under
-        /// the finer setting (0: leave the section out).
-        #[arg(long, default_value_t = 5)]
-        fidelity_top: usize,
-        /// The Fidelity section's physics rate (Hz; the control rate must divide it).
-        #[arg(long, default_value_t = 240)]
+        /// Which robots the Fidelity section checks: final (the final populations of the
+        /// first --fidelity-runs evolving-body runs of each condition), top (each condition's
+        /// --fidelity-top best) or none (leave the section out).
+        #[arg(long, default_value = "final", value_parser = ["final", "top", "none"])]
+        fidelity_sample: String,
+        /// With --fidelity-sample final: how many runs of each condition (0: every run; a
+        /// reference simulation costs about 100 of the study's).
+        #[arg(long, default_value_t = 1)]
+        fidelity_runs: usize,
+        /// With --fidelity-sample top: how many best robots per condition (default 5).
+        #[arg(long)]
+        fidelity_top: Option<usize>,
+        /// Checked robots (evenly spread) also simulated twice as finely as the reference.
+        #[arg(long, default_value_t = 10)]
+        fidelity_reference_error_robots: usize,
+        /// The reference's physics rate (Hz; the control rate must divide it).
+        #[arg(long, default_value_t = 480)]
         fidelity_physics_hz: u32,
-        /// The Fidelity section's solver iterations.
-        #[arg(long, default_value_t = 4)]
+        /// The reference's solver iterations.
+        #[arg(long, default_value_t = 8)]
         fidelity_solver_iterations: u32,
-        /// The Fidelity section's colliders: full (every box) or plate.
+        /// The reference's PGS iterations per solver iteration.
+        #[arg(long, default_value_t = 6)]
+        fidelity_pgs_iterations: u32,
+        /// The reference's colliders: full (every box) or plate.
         #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
         fidelity_collision: CollisionShapes,
+        /// The reference's speculative contact distance (m).
+        #[arg(long, default_value_t = 0.02)]
+        fidelity_contact_prediction_m: f64,
+        /// The reference's contact recycling: on or off.
+        #[arg(long, default_value = "off", value_parser = on_off, action = clap::ArgAction::Set)]
+        fidelity_contact_recycling: bool,
     },
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
@@ -353,6 +382,12 @@ pub struct EvalArgs {
     /// Write the (learned) robot's run as a self-contained 3-D replay page here.
     #[arg(long)]
     pub html: Option<PathBuf>,
+    /// Drive the body open loop with these servo targets instead of a brain: a CSV as
+    /// `coevo replay --targets` writes it (a `t` column, then one column per hinge in brain
+    /// order, one row per control step; `#` lines are comments), the last row held once the
+    /// rows run out. No CPG, no steering, no learning.
+    #[arg(long, conflicts_with_all = ["learn", "brain", "html"])]
+    pub targets: Option<PathBuf>,
     /// Physics and task settings.
     #[command(flatten)]
     pub physics: PhysicsArgs,
@@ -383,6 +418,44 @@ pub struct BenchArgs {
     pub physics: PhysicsArgs,
 }
 
+/// The numerical settings of `coevo fidelity`'s reference (defaults: the converged reference
+/// of docs/science.md section 11).
+#[derive(Debug, Clone, Args)]
+pub struct ReferenceArgs {
+    /// The reference's physics rate (Hz; the control rate must divide it).
+    #[arg(long, default_value_t = 480)]
+    pub physics_hz: u32,
+    /// The reference's solver iterations.
+    #[arg(long, default_value_t = 8)]
+    pub solver_iterations: u32,
+    /// The reference's PGS iterations per solver iteration.
+    #[arg(long, default_value_t = 6)]
+    pub pgs_iterations: u32,
+    /// The reference's colliders: full (every box) or plate.
+    #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
+    pub collision: CollisionShapes,
+    /// The reference's speculative contact distance (m).
+    #[arg(long, default_value_t = 0.02)]
+    pub contact_prediction_m: f64,
+    /// The reference's contact recycling: on or off.
+    #[arg(long, default_value = "off", value_parser = on_off, action = clap::ArgAction::Set)]
+    pub contact_recycling: bool,
+}
+
+impl ReferenceArgs {
+    /// The reference these flags describe.
+    pub fn to_reference(&self) -> crate::fidelity::Reference {
+        crate::fidelity::Reference {
+            physics_hz: self.physics_hz,
+            solver_iterations: self.solver_iterations,
+            pgs_iterations: self.pgs_iterations,
+            collision: self.collision,
+            contact_prediction_m: self.contact_prediction_m,
+            contact_recycling: self.contact_recycling,
+        }
+    }
+}
+
 /// Physics and task settings shared by `eval` and `bench` (defaults: the paper's).
 #[derive(Debug, Clone, Args)]
 pub struct PhysicsArgs {
@@ -402,6 +475,16 @@ pub struct PhysicsArgs {
     /// How far apart two shapes may be for the solver to see a (speculative) contact (m).
     #[arg(long, default_value_t = 0.02)]
     pub contact_prediction_m: f64,
+    /// rapier's contact recycling: on or off.
+    #[arg(long, default_value = "on", value_parser = on_off, action = clap::ArgAction::Set)]
+    pub contact_recycling: bool,
+    /// Reflected rotor inertia of each hinge (kg m^2; the study's model has 0.002).
+    #[arg(long, default_value_t = 0.0)]
+    pub armature: f64,
+    /// Viscous damping on every angular dof of the multibody (N m s/rad): 0.1, rapier's
+    /// default, is science version 4's; the study's model has 0.
+    #[arg(long, default_value_t = 0.1)]
+    pub multibody_damping: f64,
     /// Simulated seconds per episode.
     #[arg(long, default_value_t = 40.0)]
     pub sim_seconds: f64,
@@ -422,6 +505,9 @@ impl PhysicsArgs {
         c.physics.solver_iterations = self.solver_iterations;
         c.physics.pgs_iterations = self.pgs_iterations;
         c.physics.contact_prediction_m = self.contact_prediction_m;
+        c.physics.contact_recycling = self.contact_recycling;
+        c.physics.armature = self.armature;
+        c.physics.multibody_damping = self.multibody_damping;
         c.task.sim_seconds = self.sim_seconds;
         c.control.steering = !self.no_steering;
         c.learning.iterations = self.revde_iterations;
@@ -489,6 +575,9 @@ pub enum BodyCommand {
         /// Which boxes collide (as in the simulation): plate or full.
         #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
         collision: CollisionShapes,
+        /// Each hinge's armature (kg m^2; the study's model has 0.002).
+        #[arg(long, default_value_t = 0.0)]
+        armature: f64,
     },
     /// Develop a body genotype into a body tree and print the tree.
     Develop {
@@ -513,6 +602,15 @@ pub struct Limits {
     pub max_modules: u32,
 }
 
+/// Parses `on` or `off`.
+fn on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("`{s}`: expected on or off")),
+    }
+}
+
 /// Parses one of the science's named enums (`coevo_common::named_enum!`): the names are
 /// those of the configuration files, and an unknown one is an error listing them.
 fn named<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -534,6 +632,49 @@ mod tests {
         assert_eq!(
             args.physics.to_config(),
             coevo_common::config::EvalConfig::default()
+        );
+    }
+
+    /// `report` repeats the reference as its `--fidelity-*` flag defaults: they must stay the
+    /// reference's.
+    #[test]
+    fn the_report_reference_flags_default_to_the_reference() {
+        let cli = Cli::try_parse_from(["coevo", "report", "--db", "x", "--out", "y"]).unwrap();
+        let Command::Report {
+            fidelity_physics_hz,
+            fidelity_solver_iterations,
+            fidelity_pgs_iterations,
+            fidelity_collision,
+            fidelity_contact_prediction_m,
+            fidelity_contact_recycling,
+            ..
+        } = cli.command
+        else {
+            panic!("not report")
+        };
+        assert_eq!(
+            crate::fidelity::Reference {
+                physics_hz: fidelity_physics_hz,
+                solver_iterations: fidelity_solver_iterations,
+                pgs_iterations: fidelity_pgs_iterations,
+                collision: fidelity_collision,
+                contact_prediction_m: fidelity_contact_prediction_m,
+                contact_recycling: fidelity_contact_recycling,
+            },
+            crate::fidelity::Reference::default()
+        );
+    }
+
+    /// `fidelity` repeats the reference as flag defaults: they must stay the reference's.
+    #[test]
+    fn the_reference_flags_default_to_the_reference() {
+        let cli = Cli::try_parse_from(["coevo", "fidelity", "--db", "x"]).unwrap();
+        let Command::Fidelity { reference, .. } = cli.command else {
+            panic!("not fidelity")
+        };
+        assert_eq!(
+            reference.to_reference(),
+            crate::fidelity::Reference::default()
         );
     }
 }

@@ -1,20 +1,36 @@
-//! `coevo fidelity`: how much a stored fitness owes to the simulation's settings. The N best
-//! robots of each run (valid, with hinges) are simulated again with their learned brains,
-//! first under the run's own physics, which must reproduce the stored fitness bit for bit (an
-//! error otherwise: the database and this binary disagree), then under a finer setting
-//! (a higher physics rate, more solver iterations, every box a collider by default). It
-//! prints per robot the stored, replayed and fine fitness and displacement, and the median
-//! ratio of fine to stored fitness over the robots whose stored fitness is positive
-//! (docs/science.md section 11).
+//! `coevo fidelity`: how much a stored fitness owes to the simulation's numerical settings, in
+//! fitness units (docs/science.md section 11). The robots that selection ranks (each run's final
+//! population by default, or each run's N best) are simulated again with their learned brains:
+//!
+//! * under the run's own physics, which must reproduce the stored fitness bit for bit (an error
+//!   otherwise: the database and this binary disagree);
+//! * under the same physics with the robot moved 1 µm at spawn: the **chaos floor**, how far a
+//!   fitness moves for a difference no setting can be blamed for;
+//! * under the **reference**, a setting shown converged (rate, iterations, colliders, PGS,
+//!   contact prediction and contact recycling are the reference's; the model, such as the servo,
+//!   the friction and the armature, stays the run's);
+//! * for some of them, under a setting twice as fine in rate and iterations as the reference:
+//!   the **reference's own error**.
+//!
+//! Over the sample it gives the median and 90th percentile of |reference - stored|, Spearman's
+//! rank correlation between stored and reference fitness, and the same figures for the chaos
+//! floor and the reference's own error. Ratios and counts "within 10%" mislead near zero
+//! fitness; they are not reported.
 
 use crate::experiment::ea::Individual;
-use crate::report::stats::median;
-use crate::storage::{Store, StoreError};
+use crate::report::stats::{median, quantile, spearman};
+use crate::storage::{RunRecord, Store, StoreError};
 use coevo_common::config::EvalConfig;
 use coevo_common::scene::CollisionShapes;
-use coevo_common::simulate::{Probe, resimulate};
+use coevo_common::simulate::{Probe, resimulate, resimulate_displaced};
 use serde_json::{Value, json};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How far the chaos floor moves the robot at spawn (m, along x): 1 µm, far above the
+/// engine's single-precision resolution at the robot's coordinates (about 4 nm at 0.05 m) and far
+/// below anything physical.
+pub const NUDGE_M: f64 = 1e-6;
 
 /// Why a fidelity check failed.
 #[derive(Debug, thiserror::Error)]
@@ -25,8 +41,8 @@ pub enum FidelityError {
     /// No such run.
     #[error("the database has no run {0}")]
     NoRun(i64),
-    /// The finer setting is not a valid configuration.
-    #[error("the finer physics setting is invalid: {0}")]
+    /// The reference setting is not a valid configuration.
+    #[error("the reference physics setting is invalid: {0}")]
     Settings(String),
     /// A stored body does not build.
     #[error("run {run} individual {id}: {message}")]
@@ -54,46 +70,109 @@ pub enum FidelityError {
     },
 }
 
-/// The finer physics setting a fidelity check compares against.
+/// Which robots are checked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct FineSetting {
-    /// Physics rate (Hz; the control rate must divide it).
-    pub physics_hz: u32,
-    /// Solver iterations.
-    pub solver_iterations: u32,
-    /// Which boxes are colliders.
-    pub collision: CollisionShapes,
+pub enum Sample {
+    /// Every robot (valid, with hinges) of each run's final population: what selection ranks.
+    Final,
+    /// The N best robots (valid, with hinges) of each run over all its generations (the winners
+    /// of many draws: their stored fitness is biased upward by the setting's errors).
+    Top(usize),
 }
 
-impl Default for FineSetting {
-    /// 240 Hz, 4 solver iterations, every box a collider (docs/science.md section 11).
-    fn default() -> FineSetting {
-        FineSetting {
-            physics_hz: 240,
-            solver_iterations: 4,
-            collision: CollisionShapes::Full,
+impl Sample {
+    /// `final` or `top N`.
+    pub fn label(&self) -> String {
+        match self {
+            Sample::Final => "final".into(),
+            Sample::Top(n) => format!("top {n}"),
         }
     }
 }
 
-impl FineSetting {
-    /// `config` with this setting's physics.
+/// The numerical settings of the reference: they replace the run's, and everything else (the
+/// model: servo, friction, armature, self-collision, the task) stays the run's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reference {
+    /// Physics rate (Hz; the control rate must divide it).
+    pub physics_hz: u32,
+    /// Solver iterations (substeps).
+    pub solver_iterations: u32,
+    /// PGS iterations per solver iteration.
+    pub pgs_iterations: u32,
+    /// Which boxes are colliders.
+    pub collision: CollisionShapes,
+    /// Speculative contact distance (m).
+    pub contact_prediction_m: f64,
+    /// Contact recycling.
+    pub contact_recycling: bool,
+}
+
+impl Default for Reference {
+    /// The converged reference of docs/science.md section 11: 480 Hz, 8 solver iterations of
+    /// 6 PGS iterations, every box a collider, contact prediction 0.02 m, contact recycling
+    /// off. Each of these was shown to converge by doubling (or halving) it alone.
+    fn default() -> Reference {
+        Reference {
+            physics_hz: 480,
+            solver_iterations: 8,
+            pgs_iterations: 6,
+            collision: CollisionShapes::Full,
+            contact_prediction_m: 0.02,
+            contact_recycling: false,
+        }
+    }
+}
+
+impl Reference {
+    /// `config` with this setting's numerics.
     pub fn apply(&self, config: &EvalConfig) -> Result<EvalConfig, FidelityError> {
         let mut fine = config.clone();
-        fine.physics.physics_hz = self.physics_hz;
-        fine.physics.solver_iterations = self.solver_iterations;
-        fine.physics.collision_shapes = self.collision;
+        let p = &mut fine.physics;
+        p.physics_hz = self.physics_hz;
+        p.solver_iterations = self.solver_iterations;
+        p.pgs_iterations = self.pgs_iterations;
+        p.collision_shapes = self.collision;
+        p.contact_prediction_m = self.contact_prediction_m;
+        p.contact_recycling = self.contact_recycling;
         fine.validate().map_err(FidelityError::Settings)?;
         Ok(fine)
     }
 
-    /// The setting as JSON (`physics_hz`, `solver_iterations`, `collision_shapes`).
+    /// The setting twice as fine in rate and in solver iterations: what the reference's own
+    /// error is measured against.
+    pub fn finer(&self) -> Reference {
+        Reference {
+            physics_hz: self.physics_hz * 2,
+            solver_iterations: self.solver_iterations * 2,
+            ..*self
+        }
+    }
+
+    /// The setting as JSON.
     pub fn json(&self) -> Value {
         json!({
             "physics_hz": self.physics_hz,
             "solver_iterations": self.solver_iterations,
+            "pgs_iterations": self.pgs_iterations,
             "collision_shapes": self.collision.to_string(),
+            "contact_prediction_m": self.contact_prediction_m,
+            "contact_recycling": self.contact_recycling,
         })
+    }
+
+    /// The setting in words.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} Hz, {} solver iterations of {} PGS iterations, {} collision shapes, contact \
+             prediction {} m, contact recycling {}",
+            self.physics_hz,
+            self.solver_iterations,
+            self.pgs_iterations,
+            self.collision,
+            self.contact_prediction_m,
+            if self.contact_recycling { "on" } else { "off" }
+        )
     }
 }
 
@@ -104,13 +183,18 @@ pub struct FidelityOptions {
     pub db: PathBuf,
     /// One run (None: every run).
     pub run: Option<i64>,
-    /// The best robots of each run.
-    pub top: usize,
-    /// The finer setting.
-    pub fine: FineSetting,
+    /// Which robots.
+    pub sample: Sample,
+    /// The reference.
+    pub reference: Reference,
+    /// How many robots of the sample (evenly spread over it) are also simulated under the
+    /// setting twice as fine as the reference (0: none).
+    pub reference_error_robots: usize,
+    /// Threads (the result does not depend on their number).
+    pub threads: usize,
 }
 
-/// One robot simulated again under its run's physics and under the finer setting.
+/// One robot simulated again.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotCheck {
     /// Its run.
@@ -124,14 +208,21 @@ pub struct RobotCheck {
     /// The fitness under the run's own physics (equal to the stored one, bit for bit, when
     /// this build reproduces the database).
     pub replayed_fitness: f64,
-    /// The fitness under the finer setting.
-    pub fine_fitness: f64,
+    /// The fitness under the run's own physics, the robot moved [`NUDGE_M`] at spawn.
+    pub nudged_fitness: f64,
+    /// The fitness under the reference.
+    pub reference_fitness: f64,
+    /// The fitness under the setting twice as fine as the reference, when simulated.
+    pub finer_fitness: Option<f64>,
+    /// With the finer one: the fitness under the reference, the robot moved [`NUDGE_M`] at
+    /// spawn (the chaos floor at the reference, which its own error cannot go below).
+    pub reference_nudged_fitness: Option<f64>,
     /// The displacement under the run's own physics (m).
     pub stored_displacement: f64,
-    /// The displacement under the finer setting (m).
-    pub fine_displacement: f64,
-    /// The finer setting's episode was invalid (the body flew off, a NaN).
-    pub fine_invalid: bool,
+    /// The displacement under the reference (m).
+    pub reference_displacement: f64,
+    /// The reference's episode was invalid (the body flew off, a NaN).
+    pub reference_invalid: bool,
 }
 
 impl RobotCheck {
@@ -140,9 +231,9 @@ impl RobotCheck {
         self.replayed_fitness.to_bits() == self.stored_fitness.to_bits()
     }
 
-    /// Fine / stored fitness, for a robot that made progress (stored fitness > 0) only.
-    pub fn ratio(&self) -> Option<f64> {
-        (self.stored_fitness > 0.0).then(|| self.fine_fitness / self.stored_fitness)
+    /// Reference minus stored fitness: the setting's error for this robot (m).
+    pub fn difference(&self) -> f64 {
+        self.reference_fitness - self.stored_fitness
     }
 
     /// The check as a JSON object (the `robots` entries of `coevo fidelity --json`).
@@ -153,46 +244,345 @@ impl RobotCheck {
             "generation": self.generation,
             "stored_fitness": self.stored_fitness,
             "replayed_fitness": self.replayed_fitness,
-            "fine_fitness": self.fine_fitness,
+            "nudged_fitness": self.nudged_fitness,
+            "reference_fitness": self.reference_fitness,
+            "finer_fitness": self.finer_fitness,
+            "reference_nudged_fitness": self.reference_nudged_fitness,
+            "difference": self.difference(),
             "stored_displacement": self.stored_displacement,
-            "fine_displacement": self.fine_displacement,
-            "fine_invalid": self.fine_invalid,
+            "reference_displacement": self.reference_displacement,
+            "reference_invalid": self.reference_invalid,
         })
     }
 }
 
-/// Simulates `ind` of run `run` again with its learned brain under `config` (the run's own
-/// physics) and under `fine`. A mismatch with the stored fitness is not an error here:
+/// A sample's figures, all in fitness units (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Robots checked.
+    pub robots: usize,
+    /// Median of |reference - stored|.
+    pub median_abs_difference: f64,
+    /// 90th percentile of |reference - stored|.
+    pub p90_abs_difference: f64,
+    /// Median of reference - stored (a bias of the setting, when far from 0).
+    pub median_difference: f64,
+    /// Spearman's rank correlation between stored and reference fitness.
+    pub spearman: f64,
+    /// Median of |nudged - stored|: the chaos floor.
+    pub chaos_floor_median: f64,
+    /// 90th percentile of |nudged - stored|.
+    pub chaos_floor_p90: f64,
+    /// Robots also simulated twice as finely as the reference.
+    pub reference_error_robots: usize,
+    /// Median of |finer - reference| over those: the reference's own error.
+    pub reference_error_median: f64,
+    /// 90th percentile of |finer - reference|.
+    pub reference_error_p90: f64,
+    /// Median of |reference nudged - reference| over the same robots: the chaos floor at the
+    /// reference.
+    pub reference_chaos_median: f64,
+    /// Robots whose stored fitness this build did not reproduce.
+    pub unreproduced: usize,
+}
+
+impl Summary {
+    /// The figures of `checks` (NaN where a figure has no robots).
+    pub fn of(checks: &[RobotCheck]) -> Summary {
+        let abs: Vec<f64> = checks.iter().map(|c| c.difference().abs()).collect();
+        let signed: Vec<f64> = checks.iter().map(RobotCheck::difference).collect();
+        let chaos: Vec<f64> = checks
+            .iter()
+            .map(|c| (c.nudged_fitness - c.replayed_fitness).abs())
+            .collect();
+        let finer: Vec<f64> = checks
+            .iter()
+            .filter_map(|c| c.finer_fitness.map(|f| (f - c.reference_fitness).abs()))
+            .collect();
+        let reference_chaos: Vec<f64> = checks
+            .iter()
+            .filter_map(|c| {
+                c.reference_nudged_fitness
+                    .map(|f| (f - c.reference_fitness).abs())
+            })
+            .collect();
+        let stored: Vec<f64> = checks.iter().map(|c| c.stored_fitness).collect();
+        let reference: Vec<f64> = checks.iter().map(|c| c.reference_fitness).collect();
+        let nan = |x: Option<f64>| x.unwrap_or(f64::NAN);
+        Summary {
+            robots: checks.len(),
+            median_abs_difference: nan(median(&abs)),
+            p90_abs_difference: nan(quantile(&abs, 0.9)),
+            median_difference: nan(median(&signed)),
+            spearman: nan(spearman(&stored, &reference)),
+            chaos_floor_median: nan(median(&chaos)),
+            chaos_floor_p90: nan(quantile(&chaos, 0.9)),
+            reference_error_robots: finer.len(),
+            reference_error_median: nan(median(&finer)),
+            reference_error_p90: nan(quantile(&finer, 0.9)),
+            reference_chaos_median: nan(median(&reference_chaos)),
+            unreproduced: checks.iter().filter(|c| !c.reproduced()).count(),
+        }
+    }
+
+    /// The figures as JSON (NaN as null).
+    pub fn json(&self) -> Value {
+        let f = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+        json!({
+            "robots": self.robots,
+            "median_abs_difference": f(self.median_abs_difference),
+            "p90_abs_difference": f(self.p90_abs_difference),
+            "median_difference": f(self.median_difference),
+            "spearman": f(self.spearman),
+            "chaos_floor_median": f(self.chaos_floor_median),
+            "chaos_floor_p90": f(self.chaos_floor_p90),
+            "reference_error_robots": self.reference_error_robots,
+            "reference_error_median": f(self.reference_error_median),
+            "reference_error_p90": f(self.reference_error_p90),
+            "reference_chaos_median": f(self.reference_chaos_median),
+            "unreproduced": self.unreproduced,
+        })
+    }
+
+    /// The figures in one paragraph.
+    pub fn describe(&self) -> String {
+        let n = |x: f64| {
+            if x.is_finite() {
+                format!("{x:.4}")
+            } else {
+                "n/a".into()
+            }
+        };
+        format!(
+            "{} robots: |reference - stored| median {} m, 90th percentile {} m (median signed \
+             difference {} m); Spearman {}; chaos floor (1 µm nudge) median {} m, 90th \
+             percentile {} m; the reference's own error (against twice its rate and iterations, \
+             {} robots) median {} m, 90th percentile {} m, next to its chaos floor (the same \
+             robots nudged 1 µm under the reference) median {} m.",
+            self.robots,
+            n(self.median_abs_difference),
+            n(self.p90_abs_difference),
+            n(self.median_difference),
+            n(self.spearman),
+            n(self.chaos_floor_median),
+            n(self.chaos_floor_p90),
+            self.reference_error_robots,
+            n(self.reference_error_median),
+            n(self.reference_error_p90),
+            n(self.reference_chaos_median),
+        )
+    }
+}
+
+/// One robot to check: its run, the stored individual, the run's configuration, the
+/// reference's, and the finer one when its reference error is to be measured.
+#[derive(Debug, Clone)]
+pub struct Work {
+    /// The run.
+    pub run: i64,
+    /// The individual.
+    pub individual: Individual,
+    /// The run's configuration.
+    pub config: EvalConfig,
+    /// The run's configuration under the reference.
+    pub reference: EvalConfig,
+    /// The run's configuration twice as fine as the reference, for this robot.
+    pub finer: Option<EvalConfig>,
+}
+
+/// Simulates one robot of [`Work`]. A mismatch with the stored fitness is not an error here:
 /// [`RobotCheck::reproduced`] says.
-pub fn check(
-    run: i64,
-    ind: &Individual,
-    config: &EvalConfig,
-    fine: &EvalConfig,
-) -> Result<RobotCheck, FidelityError> {
+pub fn check(work: &Work) -> Result<RobotCheck, FidelityError> {
+    let ind = &work.individual;
     let body = |e: coevo_common::genotype::brain::LayoutError| FidelityError::Body {
-        run,
+        run: work.run,
         id: ind.id,
         message: e.to_string(),
     };
+    let tree = &ind.result.tree;
     let weights = &ind.result.learned_weights;
-    let replayed = resimulate(&ind.result.tree, weights, config, Probe::default()).map_err(body)?;
-    let fine_run = resimulate(&ind.result.tree, weights, fine, Probe::default()).map_err(body)?;
+    let replayed = resimulate(tree, weights, &work.config, Probe::default()).map_err(body)?;
+    let nudged =
+        resimulate_displaced(tree, weights, &work.config, [NUDGE_M, 0.0, 0.0]).map_err(body)?;
+    let reference = resimulate(tree, weights, &work.reference, Probe::default()).map_err(body)?;
+    let (finer, reference_nudged) = match &work.finer {
+        Some(c) => (
+            Some(
+                resimulate(tree, weights, c, Probe::default())
+                    .map_err(body)?
+                    .fitness,
+            ),
+            Some(
+                resimulate_displaced(tree, weights, &work.reference, [NUDGE_M, 0.0, 0.0])
+                    .map_err(body)?
+                    .fitness,
+            ),
+        ),
+        None => (None, None),
+    };
     Ok(RobotCheck {
-        run,
+        run: work.run,
         id: ind.id,
         generation: ind.generation,
         stored_fitness: ind.result.post_fitness,
         replayed_fitness: replayed.fitness,
-        fine_fitness: fine_run.fitness,
+        nudged_fitness: nudged.fitness,
+        reference_fitness: reference.fitness,
+        finer_fitness: finer,
+        reference_nudged_fitness: reference_nudged,
         stored_displacement: replayed.displacement,
-        fine_displacement: fine_run.displacement,
-        fine_invalid: fine_run.episode.as_ref().is_some_and(|e| e.invalid),
+        reference_displacement: reference.displacement,
+        reference_invalid: reference.episode.as_ref().is_some_and(|e| e.invalid),
     })
 }
 
-/// Runs the check; returns the report (`robots`, `median_fitness_ratio`, the settings).
-pub fn run(options: &FidelityOptions) -> Result<Value, FidelityError> {
+/// Checks every robot of `work` on up to `threads` threads, in `work`'s order; each robot is
+/// simulated alone, so the results do not depend on the number of threads.
+pub fn check_all(work: &[Work], threads: usize) -> Vec<Result<RobotCheck, FidelityError>> {
+    let threads = threads.clamp(1, work.len().max(1));
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, Result<RobotCheck, FidelityError>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(w) = work.get(i) else { break };
+                        mine.push((i, check(w)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a fidelity thread panicked"))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
+/// Marks which of `n` robots get the finer simulation: `m` of them, evenly spread.
+pub fn spread(n: usize, m: usize) -> Vec<bool> {
+    let mut chosen = vec![false; n];
+    let m = m.min(n);
+    for k in 0..m {
+        chosen[k * n / m] = true;
+    }
+    chosen
+}
+
+/// The robots of `sample` of one run (valid, with hinges), best first, ties by id.
+pub fn sample_of(
+    store: &Store,
+    record: &RunRecord,
+    sample: Sample,
+) -> Result<Vec<Individual>, FidelityError> {
+    let rows = store.report_rows(record.run_id)?;
+    let eligible = |r: &crate::storage::ReportRow| !r.failed && !r.invalid && r.measures.h > 0;
+    let mut ids: Vec<(f64, u64)> = match sample {
+        Sample::Final => {
+            let populations = store.populations(record.run_id)?;
+            let Some((_, last)) = populations.last() else {
+                return Ok(Vec::new());
+            };
+            rows.iter()
+                .filter(|r| eligible(r) && last.contains(&r.id))
+                .map(|r| (r.post_fitness, r.id))
+                .collect()
+        }
+        Sample::Top(_) => rows
+            .iter()
+            .filter(|r| eligible(r))
+            .map(|r| (r.post_fitness, r.id))
+            .collect(),
+    };
+    ids.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    if let Sample::Top(n) = sample {
+        ids.truncate(n);
+    }
+    let order: Vec<u64> = ids.iter().map(|(_, id)| *id).collect();
+    let mut inds = store.individuals(record.run_id, &order)?;
+    inds.sort_by_key(|i| order.iter().position(|&x| x == i.id));
+    Ok(inds)
+}
+
+/// The result of `coevo fidelity`.
+#[derive(Debug, Clone)]
+pub struct FidelityReport {
+    /// The reference.
+    pub reference: Reference,
+    /// The sample.
+    pub sample: Sample,
+    /// Every robot checked, run by run, best first.
+    pub robots: Vec<RobotCheck>,
+    /// The sample's figures.
+    pub summary: Summary,
+}
+
+impl FidelityReport {
+    /// The report as JSON (`reference`, `finer`, `sample`, `nudge_m`, `summary`, `robots`).
+    pub fn json(&self) -> Value {
+        json!({
+            "reference": self.reference.json(),
+            "finer": self.reference.finer().json(),
+            "sample": self.sample.label(),
+            "nudge_m": NUDGE_M,
+            "summary": self.summary.json(),
+            "robots": self.robots.iter().map(RobotCheck::json).collect::<Vec<_>>(),
+        })
+    }
+
+    /// The report as a table and a summary.
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "{:>4} {:>6} {:>4}  {:>9} {:>9} {:>9} {:>9} {:>9}  {:>7} {:>7}\n",
+            "run",
+            "id",
+            "gen",
+            "stored",
+            "nudged",
+            "reference",
+            "finer",
+            "ref-stor",
+            "disp",
+            "ref disp"
+        );
+        for r in &self.robots {
+            let finer = r
+                .finer_fitness
+                .map_or_else(|| "-".to_string(), |f| format!("{f:.4}"));
+            out.push_str(&format!(
+                "{:>4} {:>6} {:>4}  {:>9.4} {:>9.4} {:>9.4} {:>9} {:>+9.4}  {:>7.3} {:>7.3}\n",
+                r.run,
+                r.id,
+                r.generation,
+                r.stored_fitness,
+                r.nudged_fitness,
+                r.reference_fitness,
+                finer,
+                r.difference(),
+                r.stored_displacement,
+                r.reference_displacement,
+            ));
+        }
+        out.push_str(&format!(
+            "sample: {}; reference: {}; finer: {} Hz, {} solver iterations\n{}\nevery stored \
+             fitness reproduced bit for bit under the run's own physics\n",
+            self.sample.label(),
+            self.reference.describe(),
+            self.reference.finer().physics_hz,
+            self.reference.finer().solver_iterations,
+            self.summary.describe()
+        ));
+        out
+    }
+}
+
+/// Runs the check.
+pub fn run(options: &FidelityOptions) -> Result<FidelityReport, FidelityError> {
     let store = Store::open_read_only(&options.db)?;
     let runs = store.runs()?;
     let runs: Vec<_> = match options.run {
@@ -203,75 +593,52 @@ pub fn run(options: &FidelityOptions) -> Result<Value, FidelityError> {
         ],
         None => runs,
     };
-    let mut robots = Vec::new();
-    let mut ratios = Vec::new();
+    let mut work = Vec::new();
     for record in &runs {
         let config = record.config.eval();
-        let fine = options.fine.apply(&config)?;
-        // Best first among the valid robots with hinges; ties by id, so the choice is the
-        // same every time.
-        let mut rows: Vec<_> = store
-            .report_rows(record.run_id)?
-            .into_iter()
-            .filter(|r| !r.failed && !r.invalid && r.measures.h > 0)
-            .collect();
-        rows.sort_by(|a, b| {
-            b.post_fitness
-                .total_cmp(&a.post_fitness)
-                .then(a.id.cmp(&b.id))
-        });
-        let ids: Vec<u64> = rows.iter().take(options.top).map(|r| r.id).collect();
-        let mut candidates = store.individuals(record.run_id, &ids)?;
-        candidates.sort_by_key(|i| ids.iter().position(|&x| x == i.id));
-        for ind in candidates.into_iter().take(options.top) {
-            let c = check(record.run_id, &ind, &config, &fine)?;
-            if !c.reproduced() {
-                return Err(FidelityError::Mismatch {
-                    run: record.run_id,
-                    id: ind.id,
-                    stored: c.stored_fitness,
-                    replayed: c.replayed_fitness,
-                });
-            }
-            ratios.extend(c.ratio());
-            robots.push(c.json());
+        let reference = options.reference.apply(&config)?;
+        // The finer setting only where it is simulated (its rate or iterations may be beyond
+        // the configuration's limits for a fine reference).
+        let finer = if options.reference_error_robots > 0 {
+            Some(options.reference.finer().apply(&config)?)
+        } else {
+            None
+        };
+        for ind in sample_of(&store, record, options.sample)? {
+            work.push(Work {
+                run: record.run_id,
+                individual: ind,
+                config: config.clone(),
+                reference: reference.clone(),
+                finer: finer.clone(),
+            });
         }
     }
-    Ok(json!({
-        "fine": options.fine.json(),
-        "robots": robots,
-        "median_fitness_ratio": median(&ratios).unwrap_or(f64::NAN),
-    }))
-}
-
-/// The report as a table.
-pub fn table(report: &Value) -> String {
-    let mut out = format!(
-        "{:>4} {:>6} {:>4}  {:>10} {:>10} {:>10}  {:>8} {:>8}\n",
-        "run", "id", "gen", "stored", "replayed", "fine", "disp", "fine disp"
-    );
-    for r in report["robots"].as_array().into_iter().flatten() {
-        out.push_str(&format!(
-            "{:>4} {:>6} {:>4}  {:>10.4} {:>10.4} {:>10.4}  {:>8.3} {:>8.3}\n",
-            r["run"].as_i64().unwrap_or(0),
-            r["id"].as_u64().unwrap_or(0),
-            r["generation"].as_u64().unwrap_or(0),
-            r["stored_fitness"].as_f64().unwrap_or(f64::NAN),
-            r["replayed_fitness"].as_f64().unwrap_or(f64::NAN),
-            r["fine_fitness"].as_f64().unwrap_or(f64::NAN),
-            r["stored_displacement"].as_f64().unwrap_or(f64::NAN),
-            r["fine_displacement"].as_f64().unwrap_or(f64::NAN),
-        ));
+    let chosen = spread(work.len(), options.reference_error_robots);
+    for (w, chosen) in work.iter_mut().zip(chosen) {
+        if !chosen {
+            w.finer = None;
+        }
     }
-    let f = &report["fine"];
-    out.push_str(&format!(
-        "median fine / stored fitness: {:.3} (fine: {} Hz, {} solver iterations, {} collision shapes; every stored fitness reproduced bit for bit)\n",
-        report["median_fitness_ratio"].as_f64().unwrap_or(f64::NAN),
-        f["physics_hz"],
-        f["solver_iterations"],
-        f["collision_shapes"].as_str().unwrap_or("")
-    ));
-    out
+    let mut robots = Vec::with_capacity(work.len());
+    for result in check_all(&work, options.threads) {
+        let c = result?;
+        if !c.reproduced() {
+            return Err(FidelityError::Mismatch {
+                run: c.run,
+                id: c.id,
+                stored: c.stored_fitness,
+                replayed: c.replayed_fitness,
+            });
+        }
+        robots.push(c);
+    }
+    Ok(FidelityReport {
+        reference: options.reference,
+        sample: options.sample,
+        summary: Summary::of(&robots),
+        robots,
+    })
 }
 
 #[cfg(test)]
@@ -279,38 +646,80 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_finer_setting_that_the_control_rate_does_not_divide_is_refused() {
+    fn a_reference_that_the_control_rate_does_not_divide_is_refused() {
         let config = crate::experiment::config::Preset::Quick.config().eval();
-        let mut setting = FineSetting::default();
+        let mut setting = Reference::default();
         let fine = setting.apply(&config).unwrap();
-        assert_eq!(fine.physics.physics_hz, 240);
-        assert_eq!(fine.physics.solver_iterations, 4);
+        assert_eq!(fine.physics.physics_hz, 480);
+        assert_eq!(fine.physics.solver_iterations, 8);
         assert_eq!(fine.physics.collision_shapes, CollisionShapes::Full);
+        assert!(!fine.physics.contact_recycling);
+        // The model stays the run's.
+        assert_eq!(fine.physics.servo_kp, config.physics.servo_kp);
+        assert_eq!(fine.physics.armature, config.physics.armature);
+        let finer = setting.finer();
+        assert_eq!((finer.physics_hz, finer.solver_iterations), (960, 16));
         setting.physics_hz = 241;
         let e = setting.apply(&config).unwrap_err().to_string();
         assert!(e.contains("control_hz"), "{e}");
     }
 
-    #[test]
-    fn a_ratio_only_for_progress_and_reproduction_by_the_bits() {
-        let mut c = RobotCheck {
+    fn robot(stored: f64, reference: f64, nudged: f64, finer: Option<f64>) -> RobotCheck {
+        RobotCheck {
             run: 1,
             id: 2,
             generation: 0,
-            stored_fitness: 0.5,
-            replayed_fitness: 0.5,
-            fine_fitness: 0.6,
+            stored_fitness: stored,
+            replayed_fitness: stored,
+            nudged_fitness: nudged,
+            reference_fitness: reference,
+            finer_fitness: finer,
+            reference_nudged_fitness: finer.map(|f| f + 0.001),
             stored_displacement: 1.0,
-            fine_displacement: 1.1,
-            fine_invalid: false,
-        };
-        assert!(c.reproduced());
-        assert!((c.ratio().unwrap() - 1.2).abs() < 1e-12);
-        c.replayed_fitness = f64::from_bits(0.5f64.to_bits() + 1);
-        assert!(!c.reproduced());
-        c.stored_fitness = 0.0;
-        assert_eq!(c.ratio(), None);
-        c.stored_fitness = -0.1;
-        assert_eq!(c.ratio(), None);
+            reference_displacement: 1.1,
+            reference_invalid: false,
+        }
+    }
+
+    #[test]
+    fn the_summary_is_in_fitness_units() {
+        // Differences 0.1, -0.2, 0.3, 0.0: |d| sorted 0, 0.1, 0.2, 0.3.
+        let checks = vec![
+            robot(0.5, 0.6, 0.5, Some(0.61)),
+            robot(0.4, 0.2, 0.41, None),
+            robot(0.1, 0.4, 0.1, None),
+            robot(0.3, 0.3, 0.33, Some(0.28)),
+        ];
+        let s = Summary::of(&checks);
+        assert_eq!(s.robots, 4);
+        assert!((s.median_abs_difference - 0.15).abs() < 1e-12, "{s:?}");
+        // Type-7 quantile: 0.2 + 0.7 * (0.3 - 0.2).
+        assert!((s.p90_abs_difference - 0.27).abs() < 1e-12, "{s:?}");
+        assert!((s.median_difference - 0.05).abs() < 1e-12, "{s:?}");
+        // Ranks of stored 4 3 1 2, of reference 4 1 3 2: d^2 = 0 4 4 0, rho = 1 - 6*8/60.
+        assert!((s.spearman - 0.2).abs() < 1e-12, "{s:?}");
+        // Chaos |nudged - stored|: 0, 0.01, 0, 0.03: median 0.005.
+        assert!((s.chaos_floor_median - 0.005).abs() < 1e-12, "{s:?}");
+        assert_eq!(s.reference_error_robots, 2);
+        assert!((s.reference_error_median - 0.015).abs() < 1e-12, "{s:?}");
+        // The nudged reference is finer + 0.001: |0.611 - 0.6| and |0.281 - 0.3|, median 0.015.
+        assert!((s.reference_chaos_median - 0.015).abs() < 1e-12, "{s:?}");
+        assert_eq!(s.unreproduced, 0);
+        let mut bad = checks.clone();
+        bad[0].replayed_fitness = f64::from_bits(0.5f64.to_bits() + 1);
+        assert_eq!(Summary::of(&bad).unreproduced, 1);
+        assert!(!bad[0].reproduced() && bad[1].reproduced());
+        // An empty sample has no figures, and says so in JSON as null.
+        let empty = Summary::of(&[]);
+        assert!(empty.median_abs_difference.is_nan());
+        assert_eq!(empty.json()["spearman"], Value::Null);
+    }
+
+    #[test]
+    fn the_finer_robots_are_spread_over_the_sample() {
+        assert_eq!(spread(5, 0), vec![false; 5]);
+        assert_eq!(spread(4, 2), vec![true, false, true, false]);
+        assert_eq!(spread(3, 10), vec![true; 3]);
+        assert_eq!(spread(10, 3).iter().filter(|&&c| c).count(), 3);
     }
 }

@@ -37,16 +37,19 @@ fn run(cli: Cli) -> Result<()> {
                     coevo_coordinator::body_drawing::write(&out, &tree, caption)?;
                     return Ok(());
                 }
-                BodyCommand::Mjcf { tree, collision } => {
+                BodyCommand::Mjcf {
+                    tree,
+                    collision,
+                    armature,
+                } => {
                     let tree = body_inspect::read_tree(&tree)?;
-                    let shapes = collision;
+                    let physics = coevo_common::config::PhysicsConfig {
+                        armature,
+                        ..Default::default()
+                    };
                     print!(
                         "{}",
-                        coevo_common::mjcf::to_mjcf(
-                            &tree,
-                            shapes,
-                            &coevo_common::config::PhysicsConfig::default()
-                        )?
+                        coevo_common::mjcf::to_mjcf(&tree, collision, &physics)?
                     );
                     return Ok(());
                 }
@@ -71,6 +74,7 @@ fn run(cli: Cli) -> Result<()> {
                     }),
                 trajectory: args.trajectory,
                 html: args.html,
+                targets: args.targets,
                 config: args.physics.to_config(),
             })?;
             if args.json {
@@ -136,11 +140,38 @@ fn run(cli: Cli) -> Result<()> {
             out,
             efficiency_threshold,
             best,
+            fidelity_sample,
+            fidelity_runs,
             fidelity_top,
+            fidelity_reference_error_robots,
             fidelity_physics_hz,
             fidelity_solver_iterations,
+            fidelity_pgs_iterations,
             fidelity_collision,
+            fidelity_contact_prediction_m,
+            fidelity_contact_recycling,
         } => {
+            let sample = match (fidelity_sample.as_str(), fidelity_top) {
+                ("top", top) => Some(coevo_coordinator::fidelity::Sample::Top(top.unwrap_or(5))),
+                (_, Some(_)) => anyhow::bail!(
+                    "--fidelity-top applies to --fidelity-sample top (the default sample is final)"
+                ),
+                ("none", None) => None,
+                _ => Some(coevo_coordinator::fidelity::Sample::Final),
+            };
+            let fidelity = sample.map(|sample| coevo_coordinator::report::fidelity::FidelityPlan {
+                sample,
+                runs_per_condition: fidelity_runs,
+                reference: coevo_coordinator::fidelity::Reference {
+                    physics_hz: fidelity_physics_hz,
+                    solver_iterations: fidelity_solver_iterations,
+                    pgs_iterations: fidelity_pgs_iterations,
+                    collision: fidelity_collision,
+                    contact_prediction_m: fidelity_contact_prediction_m,
+                    contact_recycling: fidelity_contact_recycling,
+                },
+                reference_error_robots: fidelity_reference_error_robots,
+            });
             let store = Store::open_for_reading(&db)?;
             let written = coevo_coordinator::report::write(
                 &store,
@@ -148,12 +179,7 @@ fn run(cli: Cli) -> Result<()> {
                 &coevo_coordinator::report::analysis::Options {
                     efficiency_threshold,
                     best,
-                    fidelity_top,
-                    fidelity: coevo_coordinator::fidelity::FineSetting {
-                        physics_hz: fidelity_physics_hz,
-                        solver_iterations: fidelity_solver_iterations,
-                        collision: fidelity_collision,
-                    },
+                    fidelity,
                 },
             )?;
             for m in &written.missing {
@@ -170,27 +196,37 @@ fn run(cli: Cli) -> Result<()> {
         Command::Fidelity {
             db,
             run,
+            sample,
             top,
-            physics_hz,
-            solver_iterations,
-            collision,
+            reference_error_robots,
+            threads,
+            reference,
             json,
         } => {
             let report =
                 coevo_coordinator::fidelity::run(&coevo_coordinator::fidelity::FidelityOptions {
                     db,
                     run,
-                    top,
-                    fine: coevo_coordinator::fidelity::FineSetting {
-                        physics_hz,
-                        solver_iterations,
-                        collision,
+                    sample: match (sample.as_str(), top) {
+                        ("top", top) => coevo_coordinator::fidelity::Sample::Top(top.unwrap_or(10)),
+                        (_, None) => coevo_coordinator::fidelity::Sample::Final,
+                        (_, Some(_)) => {
+                            anyhow::bail!(
+                                "--top applies to --sample top (the default sample is final)"
+                            )
+                        }
                     },
+                    reference: reference.to_reference(),
+                    reference_error_robots,
+                    threads: threads
+                        .map_or_else(coevo_coordinator::evaluator::available_threads, |n| {
+                            n as usize
+                        }),
                 })?;
             if json {
-                print_json(&report)
+                print_json(&report.json())
             } else {
-                print!("{}", coevo_coordinator::fidelity::table(&report));
+                print!("{}", report.table());
                 Ok(())
             }
         }
@@ -405,6 +441,9 @@ fn print_eval(r: &serde_json::Value) {
         println!("pre-learning     {}", r["pre_fitness"]);
     }
     println!("final position   {} m", r["final_position"]);
+    if r["open_loop"] == true {
+        println!("displacement     {} m (open loop)", r["displacement"]);
+    }
     println!("invalid          {}", r["invalid"]);
     println!(
         "sanity           joint gap {:.2e} m, penetration {:.2e} m, speed {:.3} m/s",

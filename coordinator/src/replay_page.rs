@@ -209,7 +209,7 @@ mod tests {
         assert_eq!(steps_per_frame(40, 5, 1600), 2);
         // 45 Hz (science versions 1 to 3): every 3 steps.
         assert_eq!(steps_per_frame(45, 5, 1800), 3);
-        // The fine setting, 240 Hz: every 16 steps (15 Hz).
+        // 240 Hz: every 16 steps (15 Hz).
         assert_eq!(steps_per_frame(240, 5, 9600), 16);
         // 100 Hz: 20 steps a control period; 5 divides it and 4000 (20 Hz).
         assert_eq!(steps_per_frame(100, 5, 4000), 5);

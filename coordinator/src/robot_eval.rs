@@ -10,7 +10,7 @@ use coevo_common::evaluate::{EvalError, evaluate_tree_with};
 use coevo_common::genotype::brain::{BrainGenotype, LayoutError};
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use coevo_common::scene::Sanity;
-use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate};
+use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate, simulate_open_loop};
 use coevo_worker::spare_threads::SpareThreads;
 use serde_json::{Value, json};
 use std::io::Write;
@@ -56,6 +56,8 @@ pub struct EvalOptions {
     pub trajectory: Option<PathBuf>,
     /// Write the 3-D replay page here.
     pub html: Option<PathBuf>,
+    /// Drive the body open loop with the servo targets of this CSV instead of a brain.
+    pub targets: Option<PathBuf>,
     /// The evaluation parameters.
     pub config: EvalConfig,
 }
@@ -101,6 +103,88 @@ pub fn write_trajectory(path: &Path, episode: &Episode) -> Result<(), EvalComman
     f.flush().map_err(err)
 }
 
+/// Reads a servo-target CSV as `coevo replay --targets` writes it: `#` lines are comments,
+/// then a header `t,hinge0,...`, then one row per control step (its time, then each hinge's
+/// target in rad, brain order). Every row must have `hinges` finite targets.
+pub fn read_targets(path: &Path, hinges: usize) -> Result<Vec<Vec<f64>>, InspectError> {
+    let invalid = |message: String| InspectError::Invalid {
+        path: path.to_path_buf(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| InspectError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+    let Some((_, header)) = lines.next() else {
+        return Err(invalid("no header line (t,hinge0,...)".into()));
+    };
+    let columns = header.split(',').count();
+    if columns != hinges + 1 {
+        return Err(invalid(format!(
+            "the header has {} hinge column(s), the body has {hinges} hinge(s)",
+            columns.saturating_sub(1)
+        )));
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let values: Result<Vec<f64>, _> = line.split(',').skip(1).map(str::parse::<f64>).collect();
+        match values {
+            Ok(v) if v.len() == hinges && v.iter().all(|x| x.is_finite()) => rows.push(v),
+            _ => {
+                return Err(invalid(format!(
+                    "line {}: expected a time and {hinges} finite target(s)",
+                    i + 1
+                )));
+            }
+        }
+    }
+    if rows.is_empty() {
+        return Err(invalid("no target rows".into()));
+    }
+    Ok(rows)
+}
+
+/// `coevo eval --targets`: the body driven open loop; returns the JSON report.
+fn run_open_loop(
+    options: &EvalOptions,
+    path: &Path,
+    tree: &BodyTree,
+    config: &EvalConfig,
+) -> Result<Value, EvalCommandError> {
+    let robot = Robot::new(tree, config)?;
+    let targets = read_targets(path, robot.hinges())?;
+    let probe = Probe {
+        sanity: true,
+        ..Probe::default()
+    };
+    let start = thread_cpu_seconds();
+    let episode = simulate_open_loop(&robot, &targets, config, probe);
+    let cpu_seconds = thread_cpu_seconds() - start;
+    if let Some(p) = &options.trajectory {
+        write_trajectory(p, &episode)?;
+    }
+    let first = episode.samples.first().map_or([0.0; 3], |s| s.position);
+    let last = episode.samples.last().map_or([0.0; 3], |s| s.position);
+    Ok(json!({
+        "open_loop": true,
+        "target_rows": targets.len(),
+        "fitness": episode.fitness,
+        "invalid": episode.invalid,
+        "final_position": last,
+        "displacement": (last[0] - first[0]).hypot(last[1] - first[1]),
+        "delta": [last[0] - first[0], last[1] - first[1]],
+        "sanity": sanity_json(&episode.sanity.unwrap_or_default()),
+        "simulations": 1,
+        "steps": episode.steps,
+        "cpu_seconds": cpu_seconds,
+        "hinges": robot.hinges(),
+    }))
+}
+
 /// Runs `coevo eval`; returns the JSON report.
 pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     let tree: BodyTree = read_tree(&options.tree)?;
@@ -112,6 +196,9 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
     // The module limit binds development only: any valid tree can be simulated.
     config.develop.max_modules = config.develop.max_modules.max(tree.module_count());
     config.validate().map_err(EvalError::Config)?;
+    if let Some(path) = &options.targets {
+        return run_open_loop(options, path, &tree, &config);
+    }
     let robot = Robot::new(&tree, &config)?;
 
     let thread_count = options.threads.max(1);

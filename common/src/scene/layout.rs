@@ -129,6 +129,25 @@ pub struct Layout {
     pub hinge_links: Vec<usize>,
 }
 
+impl Layout {
+    /// The same layout with everything moved by `offset` (m): the spawn pose nudged, for the
+    /// chaos floor of a fidelity check (docs/science.md section 11).
+    pub fn translated(&self, offset: Vec3) -> Layout {
+        let mut out = self.clone();
+        let shift = |p: &mut Vec3| *p = add_scaled(*p, 1.0, offset);
+        for link in &mut out.links {
+            shift(&mut link.origin);
+            for part in &mut link.parts {
+                shift(&mut part.center);
+            }
+            if let Some(j) = &mut link.joint {
+                shift(&mut j.anchor);
+            }
+        }
+        out
+    }
+}
+
 fn to_f(a: Axis) -> Vec3 {
     [f64::from(a[0]), f64::from(a[1]), f64::from(a[2])]
 }

@@ -88,6 +88,7 @@ impl Scene {
         ip.max_ccd_substeps = 0;
         ip.length_unit = 1.0;
         ip.normalized_prediction_distance = physics.contact_prediction_m as f32;
+        ip.contact_recycling = physics.contact_recycling;
 
         let ground_group =
             InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And);
@@ -198,6 +199,32 @@ impl Scene {
                     anchor2: frame2.translation,
                 },
             ));
+        }
+        // Armature: the reflected rotor inertia on each hinge's dof, added by rapier to the
+        // diagonal of the multibody's joint-space inertia (MuJoCo's `armature`). Set once the
+        // tree is complete: inserting a joint merges multibodies and reindexes their dofs.
+        let armature = physics.armature as f32;
+        for (_, h) in &hinges {
+            if let Some((mb, id)) = world.multibody_joints.get_mut(h.joint) {
+                let dof = mb.link(id).map(|l| l.assembly_id());
+                if let Some(dof) = dof {
+                    mb.armature_mut()[dof] = armature;
+                }
+            }
+        }
+        // rapier gives every angular dof of a multibody (each hinge's and the free root's
+        // three) a viscous damping of 0.1 "for stability"; the study's model has none besides
+        // the servo's kd. `multibody_damping` replaces it on exactly those dofs (0.1 by default:
+        // science version 4 kept rapier's; 0 is the study's model: docs/science.md section 10).
+        let damping = physics.multibody_damping as f32;
+        if let Some((_, first)) = hinges.first()
+            && let Some((mb, _)) = world.multibody_joints.get_mut(first.joint)
+        {
+            for d in mb.damping_mut().iter_mut() {
+                if *d != 0.0 {
+                    *d = damping;
+                }
+            }
         }
         hinges.sort_by_key(|(h, _)| *h);
         Scene {
@@ -317,6 +344,87 @@ impl Scene {
             s.range_excess = s.range_excess.max(a.abs() - range);
         }
         s
+    }
+
+    /// For tests and analytic checks: makes the core's body fixed in the world (rapier turns
+    /// the multibody's free root into a fixed one at the next step), so every hinge turns
+    /// about an axis fixed in space.
+    pub fn fix_core(&mut self) {
+        if let Some(b) = self.world.bodies.get_mut(self.links[0]) {
+            b.set_body_type(RigidBodyType::Fixed, true);
+        }
+    }
+
+    /// For tests and analytic checks: sets the gravity vector (m / s^2, world frame).
+    pub fn set_gravity(&mut self, g: [f64; 3]) {
+        self.world.gravity = Vec3::new(g[0] as f32, g[1] as f32, g[2] as f32);
+    }
+
+    /// For tests and analytic checks: the joint damping rapier's multibody applies to each
+    /// hinge's dof besides the servo (N m s / rad, canonical order): `Multibody::damping`,
+    /// an implicit torque -damping x angular velocity, which rapier sets to 0.1 by default for
+    /// every free angular dof.
+    pub fn joint_damping(&self) -> Vec<f64> {
+        self.hinges
+            .iter()
+            .map(|h| {
+                self.world
+                    .multibody_joints
+                    .get(h.joint)
+                    .and_then(|(mb, id)| mb.link(id).map(|l| mb.damping()[l.assembly_id()]))
+                    .map_or(f64::NAN, f64::from)
+            })
+            .collect()
+    }
+
+    /// For tests and analytic checks: the robot's mechanical energy (J): every link's kinetic
+    /// energy (its centre of mass's translation and its rotation with its inertia), each
+    /// hinge's armature energy (armature x angular velocity^2 / 2) and the potential energy
+    /// -m g . c of every link in the world's gravity. A multibody link's velocity is its body
+    /// jacobian times the multibody's generalized velocities (the link bodies' own velocities
+    /// are those of the start of the last substep); a body outside a multibody (a body of one
+    /// link) and a multibody before its first step (at rest, no jacobians yet) use the rigid
+    /// body's velocities. Meaningful from the first step on: rapier gives the bodies their
+    /// mass properties then.
+    pub fn mechanical_energy(&self) -> f64 {
+        let bodies = &self.world.bodies;
+        let multibodies = &self.world.multibody_joints;
+        let g = self.world.gravity;
+        let mut energy = 0.0;
+        let mut seen = Vec::new();
+        for &h in &self.links {
+            let b = &bodies[h];
+            let local = &b.mass_properties().local_mprops;
+            let mass = f64::from(b.mass());
+            let com = b.position().transform_point(local.local_com);
+            energy -= mass * f64::from(g.dot(com));
+            if !b.is_dynamic() {
+                continue;
+            }
+            let mut vels = (b.linvel(), b.angvel());
+            if let Some(id) = multibodies.rigid_body_link(h)
+                && let Some(mb) = multibodies.get_multibody(id.multibody)
+            {
+                let j = mb.body_jacobian(id.id);
+                if mb.ndofs() > 0 && j.ncols() == mb.ndofs() {
+                    let s = j * mb.generalized_velocity();
+                    vels = (Vec3::new(s[0], s[1], s[2]), Vec3::new(s[3], s[4], s[5]));
+                }
+                if !seen.contains(&id.multibody) {
+                    seen.push(id.multibody);
+                    let q = mb.generalized_velocity();
+                    for (a, w) in mb.armature().iter().zip(q.iter()) {
+                        energy += 0.5 * f64::from(*a) * f64::from(*w) * f64::from(*w);
+                    }
+                }
+            }
+            let (lin, ang) = vels;
+            let w = b.rotation().inverse() * ang;
+            let inertia = local.reconstruct_inertia_matrix();
+            energy += 0.5 * mass * f64::from(lin.length_squared());
+            energy += 0.5 * f64::from(w.dot(inertia * w));
+        }
+        energy
     }
 }
 

@@ -24,10 +24,8 @@ pub struct Options {
     pub efficiency_threshold: Option<f64>,
     /// How many best robots per condition.
     pub best: usize,
-    /// How many best robots per condition the Fidelity section simulates again (0: none).
-    pub fidelity_top: usize,
-    /// The Fidelity section's finer physics.
-    pub fidelity: crate::fidelity::FineSetting,
+    /// What the Fidelity section checks (None: leave it out).
+    pub fidelity: Option<super::fidelity::FidelityPlan>,
 }
 
 impl Default for Options {
@@ -35,8 +33,7 @@ impl Default for Options {
         Options {
             efficiency_threshold: None,
             best: 10,
-            fidelity_top: 5,
-            fidelity: crate::fidelity::FineSetting::default(),
+            fidelity: Some(super::fidelity::FidelityPlan::default()),
         }
     }
 }

@@ -1,94 +1,172 @@
-//! The report's Fidelity section (docs/science.md section 11): the best robots of each
-//! condition simulated again with their learned brains, under their run's own physics (which
-//! must reproduce the stored fitness bit for bit) and under a finer setting, as a table and as a
-//! figure of stored against fine fitness per condition. The same check as `coevo fidelity`
-//! ([`crate::fidelity::check`]), over the study's best robots instead of each run's.
+//! The report's Fidelity section (docs/science.md section 11): the robots selection ranks (the
+//! final population of each condition's first evolving-body runs, or each condition's N best)
+//! simulated again with their learned brains under their run's own physics (which must
+//! reproduce the stored fitness bit for bit), nudged by 1 µm (the chaos floor), under the
+//! converged reference and, for some, twice as finely: a table per robot, a summary table per
+//! condition in fitness units, and a figure of stored against reference fitness per condition.
+//! The same check as `coevo fidelity` ([`crate::fidelity::check_all`]).
 //!
 //! A robot this build does not reproduce (a database of another science version) is not an
 //! error here: the report is still written, and the table and its caption say so.
 
 use super::ReportError;
-use super::analysis::best_robots;
-use super::stats::median;
+use super::analysis::{best_robots, runs_of};
 use super::study::{Condition, RunSeries};
 use super::table::{Table, readable_number};
-use crate::fidelity::{FineSetting, RobotCheck, check};
+use crate::fidelity::{Reference, RobotCheck, Sample, Summary, Work, check_all, sample_of, spread};
 use crate::storage::Store;
 
-/// One best robot of a condition, checked.
+/// What the Fidelity section checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FidelityPlan {
+    /// Which robots: each run's final population, or each condition's N best.
+    pub sample: Sample,
+    /// With [`Sample::Final`]: the final populations of the first N evolving-body runs of each
+    /// condition (0: every run). A reference simulation costs about 100 of the study's, so
+    /// checking every run of the paper's design would cost a tenth of the study itself.
+    pub runs_per_condition: usize,
+    /// The reference.
+    pub reference: Reference,
+    /// Robots (evenly spread over the checked ones) also simulated twice as finely as the
+    /// reference: its own error.
+    pub reference_error_robots: usize,
+}
+
+impl Default for FidelityPlan {
+    fn default() -> FidelityPlan {
+        FidelityPlan {
+            sample: Sample::Final,
+            runs_per_condition: 1,
+            reference: Reference::default(),
+            reference_error_robots: 10,
+        }
+    }
+}
+
+impl FidelityPlan {
+    /// The sample in words, for captions.
+    pub fn describe_sample(&self) -> String {
+        match self.sample {
+            Sample::Final if self.runs_per_condition == 0 => {
+                "every robot (valid, with hinges) of the final population of every evolving-body \
+                 run"
+                .into()
+            }
+            Sample::Final => format!(
+                "every robot (valid, with hinges) of the final population of the first {} \
+                 evolving-body run(s) of each condition",
+                self.runs_per_condition
+            ),
+            Sample::Top(n) => format!(
+                "the {n} best robots (valid, with hinges) of each condition over all generations"
+            ),
+        }
+    }
+}
+
+/// One checked robot of a condition.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConditionCheck {
     /// Its condition.
     pub condition: Condition,
-    /// Its rank among the condition's best robots (1 = best).
+    /// Its rank among the condition's checked robots (1 = best stored fitness).
     pub rank: usize,
     /// The check.
     pub check: RobotCheck,
 }
 
-/// Checks the `n` best robots (valid, with hinges) of every condition's evolving-body runs.
-/// The robots are simulated on up to `threads` threads; each is simulated alone and the result
-/// does not depend on the number of threads.
+/// Checks the robots of `plan` on up to `threads` threads; the results do not depend on the
+/// number of threads.
 pub fn checks(
     store: &Store,
     runs: &[RunSeries],
-    n: usize,
-    setting: FineSetting,
+    plan: &FidelityPlan,
     threads: usize,
 ) -> Result<Vec<ConditionCheck>, ReportError> {
-    // What to simulate: (condition, rank, run, individual, the run's configuration).
-    let mut work = Vec::new();
+    let mut work: Vec<(Condition, Work)> = Vec::new();
+    let finer = plan.reference.finer();
     for c in Condition::ALL {
-        let chosen = best_robots(runs, c, usize::MAX)
-            .into_iter()
-            .filter(|b| !b.row.invalid && b.row.measures.h > 0)
-            .take(n);
-        for (k, b) in chosen.enumerate() {
-            let Some(series) = runs.iter().find(|r| r.record.run_id == b.run) else {
+        let mut chosen: Vec<(i64, crate::experiment::ea::Individual)> = Vec::new();
+        match plan.sample {
+            Sample::Final => {
+                let mut series = runs_of(runs, c);
+                if plan.runs_per_condition > 0 {
+                    series.truncate(plan.runs_per_condition);
+                }
+                for s in series {
+                    for ind in sample_of(store, &s.record, Sample::Final)? {
+                        chosen.push((s.record.run_id, ind));
+                    }
+                }
+                chosen.sort_by(|a, b| {
+                    b.1.result
+                        .post_fitness
+                        .total_cmp(&a.1.result.post_fitness)
+                        .then(a.0.cmp(&b.0))
+                        .then(a.1.id.cmp(&b.1.id))
+                });
+            }
+            Sample::Top(n) => {
+                let best = best_robots(runs, c, usize::MAX)
+                    .into_iter()
+                    .filter(|b| !b.row.invalid && b.row.measures.h > 0)
+                    .take(n);
+                for b in best {
+                    if let Some(ind) = store.individuals(b.run, &[b.row.id])?.into_iter().next() {
+                        chosen.push((b.run, ind));
+                    }
+                }
+            }
+        }
+        for (run, ind) in chosen {
+            let Some(series) = runs.iter().find(|r| r.record.run_id == run) else {
                 continue;
             };
             let config = series.record.config.eval();
-            let fine = setting.apply(&config)?;
-            let Some(ind) = store.individuals(b.run, &[b.row.id])?.into_iter().next() else {
-                continue;
-            };
-            work.push((c, k + 1, b.run, ind, config, fine));
+            work.push((
+                c,
+                Work {
+                    run,
+                    individual: ind,
+                    reference: plan.reference.apply(&config)?,
+                    finer: if plan.reference_error_robots > 0 {
+                        Some(finer.apply(&config)?)
+                    } else {
+                        None
+                    },
+                    config,
+                },
+            ));
         }
     }
-    let threads = threads.clamp(1, work.len().max(1));
-    let mut results: Vec<Option<Result<RobotCheck, crate::fidelity::FidelityError>>> =
-        (0..work.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let chunks: Vec<_> = results
-            .chunks_mut(work.len().div_ceil(threads).max(1))
-            .collect();
-        let mut start = 0;
-        for chunk in chunks {
-            let work = &work[start..start + chunk.len()];
-            start += chunk.len();
-            scope.spawn(move || {
-                for (slot, (_, _, run, ind, config, fine)) in chunk.iter_mut().zip(work) {
-                    *slot = Some(check(*run, ind, config, fine));
-                }
-            });
+    let chosen = spread(work.len(), plan.reference_error_robots);
+    for ((_, w), chosen) in work.iter_mut().zip(chosen) {
+        if !chosen {
+            w.finer = None;
         }
-    });
+    }
+    let jobs: Vec<Work> = work.iter().map(|(_, w)| w.clone()).collect();
     let mut out = Vec::with_capacity(work.len());
-    for ((c, rank, ..), result) in work.iter().zip(results) {
-        let check = result.expect("every robot was simulated")?;
+    let mut rank = 0;
+    let mut last = None;
+    for ((c, _), result) in work.iter().zip(check_all(&jobs, threads)) {
+        if last != Some(*c) {
+            rank = 0;
+            last = Some(*c);
+        }
+        rank += 1;
         out.push(ConditionCheck {
             condition: *c,
-            rank: *rank,
-            check,
+            rank,
+            check: result?,
         });
     }
     Ok(out)
 }
 
-/// The checks as the report's `fidelity` table; its caption gives the setting, the median
-/// ratio fine / stored and whether every stored fitness was reproduced.
-pub fn table(checks: &[ConditionCheck], setting: FineSetting, n: usize) -> Table {
-    let ratios: Vec<f64> = checks.iter().filter_map(|c| c.check.ratio()).collect();
+/// The per-robot table (`fidelity`): its caption gives the sample, the reference and whether
+/// every stored fitness was reproduced.
+pub fn table(checks: &[ConditionCheck], plan: &FidelityPlan) -> Table {
     let unreproduced = checks.iter().filter(|c| !c.check.reproduced()).count();
     let reproduction = if checks.is_empty() {
         String::new()
@@ -102,22 +180,21 @@ pub fn table(checks: &[ConditionCheck], setting: FineSetting, n: usize) -> Table
             checks.len()
         )
     };
-    let median_note = match median(&ratios) {
-        Some(m) => format!(
-            " Median fine / stored fitness over the robots with positive stored fitness: {}.",
-            readable_number(m)
-        ),
-        None => String::new(),
-    };
+    let finer = plan.reference.finer();
     let mut t = Table::new(
         "fidelity",
         "Fidelity",
         &format!(
-            "The best robots (up to {n}; valid, with hinges) of each condition simulated again with \
-             their learned brains under their run's own physics (replayed) and under a finer \
-             setting (fine: {} Hz, {} solver iterations, {} collision shapes); fitness and \
-             displacement in m.{reproduction}{median_note}",
-            setting.physics_hz, setting.solver_iterations, setting.collision
+            "{} simulated again with their learned brains: under their run's own physics \
+             (replayed), the same with the robot moved 1 µm at spawn (nudged: the chaos floor), \
+             under the converged reference (reference: {}) and, for up to {} of them, twice as \
+             finely ({} Hz, {} solver iterations: finer); difference = reference - stored; \
+             fitness and displacement in m.{reproduction}",
+            capitalised(&plan.describe_sample()),
+            plan.reference.describe(),
+            plan.reference_error_robots,
+            finer.physics_hz,
+            finer.solver_iterations
         ),
         &[
             "condition",
@@ -127,10 +204,12 @@ pub fn table(checks: &[ConditionCheck], setting: FineSetting, n: usize) -> Table
             "generation",
             "stored_fitness",
             "replayed_fitness",
-            "fine_fitness",
-            "ratio",
+            "nudged_fitness",
+            "reference_fitness",
+            "finer_fitness",
+            "difference",
             "stored_displacement",
-            "fine_displacement",
+            "reference_displacement",
             "reproduced",
         ],
     );
@@ -144,12 +223,103 @@ pub fn table(checks: &[ConditionCheck], setting: FineSetting, n: usize) -> Table
             u64::from(k.generation).into(),
             k.stored_fitness.into(),
             k.replayed_fitness.into(),
-            k.fine_fitness.into(),
-            k.ratio().into(),
+            k.nudged_fitness.into(),
+            k.reference_fitness.into(),
+            k.finer_fitness.into(),
+            k.difference().into(),
             k.stored_displacement.into(),
-            k.fine_displacement.into(),
+            k.reference_displacement.into(),
             if k.reproduced() { "yes" } else { "no" }.into(),
         ]);
     }
     t
+}
+
+/// The summary table (`fidelity_summary`): per condition and over all, the error of the
+/// study's setting in fitness units next to the chaos floor and the reference's own error.
+pub fn summary_table(checks: &[ConditionCheck]) -> Table {
+    let mut t = Table::new(
+        "fidelity_summary",
+        "Fidelity in fitness units",
+        "Per condition and over every checked robot: the median and 90th percentile of \
+         |reference - stored| (m), Spearman's rank correlation of stored and reference fitness, \
+         the chaos floor (|nudged - stored|: how far a 1 µm nudge at spawn moves a fitness) and \
+         the reference's own error (|finer - reference|, over the robots simulated twice as \
+         finely) and, on the same robots, the chaos floor at the reference (|reference nudged - \
+         reference|). A setting's error is meaningful only against those floors.",
+        &[
+            "condition",
+            "robots",
+            "median_abs_difference",
+            "p90_abs_difference",
+            "median_difference",
+            "spearman",
+            "chaos_floor_median",
+            "chaos_floor_p90",
+            "reference_error_robots",
+            "reference_error_median",
+            "reference_error_p90",
+            "reference_chaos_median",
+        ],
+    );
+    let mut row = |label: String, s: Summary| {
+        let f = |x: f64| -> super::table::Cell { x.is_finite().then_some(x).into() };
+        t.push(vec![
+            label.into(),
+            s.robots.into(),
+            f(s.median_abs_difference),
+            f(s.p90_abs_difference),
+            f(s.median_difference),
+            f(s.spearman),
+            f(s.chaos_floor_median),
+            f(s.chaos_floor_p90),
+            s.reference_error_robots.into(),
+            f(s.reference_error_median),
+            f(s.reference_error_p90),
+            f(s.reference_chaos_median),
+        ]);
+    };
+    for c in Condition::ALL {
+        let of: Vec<RobotCheck> = checks
+            .iter()
+            .filter(|k| k.condition == c)
+            .map(|k| k.check.clone())
+            .collect();
+        if !of.is_empty() {
+            row(c.label(), Summary::of(&of));
+        }
+    }
+    let all: Vec<RobotCheck> = checks.iter().map(|k| k.check.clone()).collect();
+    row("all".into(), Summary::of(&all));
+    t
+}
+
+/// The summary over every checked robot, in one sentence (for the figure's caption).
+pub fn overall(checks: &[ConditionCheck]) -> String {
+    let all: Vec<RobotCheck> = checks.iter().map(|k| k.check.clone()).collect();
+    let s = Summary::of(&all);
+    let n = |x: f64| {
+        if x.is_finite() {
+            readable_number(x)
+        } else {
+            "n/a".into()
+        }
+    };
+    format!(
+        "Over the {} robots: median |reference - stored| {} m (90th percentile {} m), Spearman \
+         {}; chaos floor median {} m; the reference's own error median {} m.",
+        s.robots,
+        n(s.median_abs_difference),
+        n(s.p90_abs_difference),
+        n(s.spearman),
+        n(s.chaos_floor_median),
+        n(s.reference_error_median)
+    )
+}
+
+fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map(|f| f.to_uppercase().collect::<String>() + c.as_str())
+        .unwrap_or_default()
 }

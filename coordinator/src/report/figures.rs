@@ -427,7 +427,12 @@ pub fn fidelity(checks: &[ConditionCheck]) -> PanelGrid {
             let points: Vec<(f64, Summary)> = checks
                 .iter()
                 .filter(|k| k.condition == c)
-                .map(|k| (k.check.stored_fitness, summary(&[k.check.fine_fitness])))
+                .map(|k| {
+                    (
+                        k.check.stored_fitness,
+                        summary(&[k.check.reference_fitness]),
+                    )
+                })
                 .collect();
             // The diagonal over the range of both axes.
             let values = points.iter().flat_map(|(x, s)| [*x, s.mean]);
@@ -436,7 +441,7 @@ pub fn fidelity(checks: &[ConditionCheck]) -> PanelGrid {
             });
             let lines = vec![
                 Line {
-                    label: "fine = stored".into(),
+                    label: "reference = stored".into(),
                     colour: RGBColor(120, 120, 120),
                     points: if points.is_empty() {
                         Vec::new()
@@ -448,7 +453,7 @@ pub fn fidelity(checks: &[ConditionCheck]) -> PanelGrid {
                     faint: true,
                 },
                 Line {
-                    label: "best robots".into(),
+                    label: "robots checked".into(),
                     colour: condition_colour(c.index()),
                     points,
                     band: false,
@@ -459,7 +464,7 @@ pub fn fidelity(checks: &[ConditionCheck]) -> PanelGrid {
             Panel {
                 title: c.label(),
                 x_label: "stored fitness (m)".into(),
-                y_label: "fine fitness (m)".into(),
+                y_label: "reference fitness (m)".into(),
                 lines: lines.into_iter().filter(|l| !l.points.is_empty()).collect(),
                 reference: None,
                 empty_note: "no robots of this condition checked".into(),

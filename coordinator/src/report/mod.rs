@@ -5,7 +5,7 @@
 //! * [`analysis`]: the numbers as tables (efficacy and its tests, efficiency, learning delta
 //!   and morphological intelligence, diversity, compute, settings, PCA, best robots).
 //! * [`figures`]: the figures, SVG and PNG.
-//! * [`fidelity`]: the best robots simulated again under a finer physics setting.
+//! * [`fidelity`]: the robots selection ranks simulated again under the converged reference.
 //! * [`table`]: a table and its CSV, HTML and Markdown forms.
 //! * [`stats`]: the statistics.
 //!
@@ -252,13 +252,10 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
         .push_str(&format!(" Threshold: {threshold_note}."));
     let pcas = analysis::trait_pcas(&runs);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let checks = fidelity::checks(
-        store,
-        &runs,
-        options.fidelity_top,
-        options.fidelity,
-        threads,
-    )?;
+    let checks = match &options.fidelity {
+        Some(plan) => fidelity::checks(store, &runs, plan, threads)?,
+        None => Vec::new(),
+    };
     let mut tables: Vec<Table> = vec![
         analysis::efficacy(&runs),
         analysis::comparisons(&runs),
@@ -273,12 +270,9 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
         analysis::per_generation(&runs),
         analysis::parent_distance_table(&runs),
     ];
-    if options.fidelity_top > 0 {
-        tables.push(fidelity::table(
-            &checks,
-            options.fidelity,
-            options.fidelity_top,
-        ));
+    if let Some(plan) = &options.fidelity {
+        tables.push(fidelity::summary_table(&checks));
+        tables.push(fidelity::table(&checks, plan));
     }
     for t in &tables {
         let path = tables_dir.join(format!("{}.csv", t.name));
@@ -362,19 +356,19 @@ pub fn write(store: &Store, out: &Path, options: &Options) -> Result<Written, Re
             &figures::Biplot { query, pca: p },
         )?;
     }
-    if options.fidelity_top > 0 {
-        let f = options.fidelity;
+    if let Some(plan) = &options.fidelity {
         figure(
             d,
             &mut entries,
             "fidelity",
             "Fidelity",
             &format!(
-                "Post-learning fitness of the best robots (up to {}) of each condition as stored \
-                 (the run's own physics) against the same robots with the same learned brains \
-                 under a finer setting ({} Hz, {} solver iterations, {} collision shapes); on \
-                 the grey line the finer setting changes nothing.",
-                options.fidelity_top, f.physics_hz, f.solver_iterations, f.collision
+                "Post-learning fitness as stored (the run's own physics) against the same robots \
+                 with the same learned brains under the converged reference ({}), for {}; on \
+                 the grey line the reference changes nothing. {}",
+                plan.reference.describe(),
+                plan.describe_sample(),
+                fidelity::overall(&checks)
             ),
             &figures::fidelity(&checks),
         )?;
@@ -486,12 +480,13 @@ fn sections() -> Vec<(
         ),
         (
             "Fidelity",
+            &["fidelity_summary", "fidelity"],
             &["fidelity"],
-            &["fidelity"],
-            "How much the stored fitness owes to the simulation's settings: the best robots \
-             simulated again with their learned brains, under their run's own physics (which \
-             must give the stored fitness bit for bit) and under a finer setting \
-             (docs/science.md section 11). `coevo fidelity` does the same for each run's best.",
+            "How much the stored fitness owes to the simulation's numerical settings, in \
+             fitness units: the robots selection ranks simulated again with their learned \
+             brains under their run's own physics (which must give the stored fitness bit for \
+             bit), nudged by 1 µm (the chaos floor) and under a converged reference \
+             (docs/science.md section 11). `coevo fidelity` does the same for any run.",
         ),
         (
             "Settings and compute",
@@ -503,7 +498,7 @@ fn sections() -> Vec<(
 }
 
 /// The sections of which at least one table or figure was made (the Fidelity section is left
-/// out with `--fidelity-top 0`).
+/// out with `--fidelity-sample none`).
 fn made_sections(
     tables: &[Table],
     figures: &[FigureEntry],

@@ -35,6 +35,40 @@ pub fn median(xs: &[f64]) -> Option<f64> {
     })
 }
 
+/// The `q` quantile of a sample (0 <= q <= 1), interpolated linearly between order statistics
+/// (Hyndman and Fan's type 7, NumPy's and R's default); None when empty.
+pub fn quantile(xs: &[f64], q: f64) -> Option<f64> {
+    if xs.is_empty() {
+        return None;
+    }
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let h = (v.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let lo = h.floor() as usize;
+    let hi = h.ceil() as usize;
+    Some(v[lo] + (h - lo as f64) * (v[hi] - v[lo]))
+}
+
+/// Spearman's rank correlation: Pearson's correlation of the average ranks (ties handled as
+/// SciPy's `spearmanr` does). None for fewer than 2 pairs, unequal lengths or a constant sample.
+pub fn spearman(xs: &[f64], ys: &[f64]) -> Option<f64> {
+    if xs.len() != ys.len() || xs.len() < 2 {
+        return None;
+    }
+    let (a, b) = (ranks(xs), ranks(ys));
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let mut sab = 0.0;
+    let mut saa = 0.0;
+    let mut sbb = 0.0;
+    for (x, y) in a.iter().zip(&b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    (saa > 0.0 && sbb > 0.0).then(|| sab / (saa * sbb).sqrt())
+}
+
 /// Summarises a sample.
 pub fn summary(xs: &[f64]) -> Summary {
     let n = xs.len();

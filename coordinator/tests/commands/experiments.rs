@@ -397,40 +397,113 @@ fn replay_reproduces_every_stored_fitness_bit_for_bit() {
 }
 
 #[test]
-fn fidelity_reproduces_the_best_and_compares_a_finer_setting() {
+fn fidelity_reproduces_the_sample_and_reports_in_fitness_units() {
     let dir = tempfile::tempdir().unwrap();
     let a = db(&dir, "a.sqlite");
     smoke_copy(&a);
-    let out = run_ok(&[
-        "fidelity",
-        "--db",
-        a.to_str().unwrap(),
-        "--top",
-        "3",
+    // A cheap reference (the tests' budget), the smoke run's final population.
+    let reference = [
         "--physics-hz",
-        "90",
+        "80",
         "--solver-iterations",
         "2",
-        "--json",
-    ]);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        "--reference-error-robots",
+        "2",
+    ];
+    let mut args = vec!["fidelity", "--db", a.to_str().unwrap(), "--json"];
+    args.extend(reference);
+    let v: serde_json::Value = serde_json::from_str(&run_ok(&args)).unwrap();
+    assert_eq!(v["sample"], "final");
+    assert_eq!(v["reference"]["physics_hz"], 80);
+    assert_eq!(v["reference"]["contact_recycling"], false);
+    assert_eq!(v["finer"]["physics_hz"], 160);
+    assert_eq!(v["finer"]["solver_iterations"], 4);
     let robots = v["robots"].as_array().unwrap();
-    assert!(!robots.is_empty() && robots.len() <= 3, "{v}");
+    // The final population (smoke: 6), less robots without hinges or invalid.
+    let export = run_ok(&["export", "populations", "--db", a.to_str().unwrap()]);
+    let rows: Vec<Vec<u64>> = export
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let last_generation = rows.iter().map(|r| r[1]).max().unwrap();
+    let final_ids: Vec<u64> = rows
+        .iter()
+        .filter(|r| r[1] == last_generation)
+        .map(|r| r[3])
+        .collect();
+    assert!(!robots.is_empty() && robots.len() <= final_ids.len(), "{v}");
+    for r in robots {
+        assert!(
+            final_ids.contains(&r["id"].as_u64().unwrap()),
+            "{r} not final"
+        );
+    }
     let mut last = f64::INFINITY;
+    let mut abs = Vec::new();
+    let mut finer = 0;
     for r in robots {
         // The run's own physics reproduces the stored fitness exactly (else an error).
         assert_eq!(r["stored_fitness"], r["replayed_fitness"], "{r}");
         let stored = r["stored_fitness"].as_f64().unwrap();
         assert!(stored <= last, "best first: {v}");
         last = stored;
-        assert!(r["fine_fitness"].as_f64().unwrap().is_finite());
+        let reference = r["reference_fitness"].as_f64().unwrap();
+        assert!(reference.is_finite() && r["nudged_fitness"].as_f64().unwrap().is_finite());
+        assert_eq!(r["difference"].as_f64().unwrap(), reference - stored, "{r}");
+        abs.push((reference - stored).abs());
+        finer += usize::from(r["finer_fitness"].is_f64());
+        // The robots simulated twice as finely are also nudged under the reference.
+        assert_eq!(
+            r["finer_fitness"].is_f64(),
+            r["reference_nudged_fitness"].is_f64(),
+            "{r}"
+        );
         assert!(r["run"].as_i64().is_some() && r["id"].as_u64().is_some());
     }
-    assert!(v["median_fitness_ratio"].as_f64().is_some(), "{v}");
-    assert_eq!(v["fine"]["physics_hz"], 90);
-    // The table form, and a finer setting the control rate does not divide.
-    let table = run_ok(&["fidelity", "--db", a.to_str().unwrap(), "--top", "1"]);
-    assert!(table.contains("median fine / stored fitness"), "{table}");
+    assert_eq!(finer, 2.min(robots.len()), "{v}");
+    // The summary is the median of the absolute differences, recomputed here.
+    let n = abs.len();
+    let median = crate::median_of(&abs);
+    let s = &v["summary"];
+    assert_eq!(s["robots"], n);
+    assert!(
+        (s["median_abs_difference"].as_f64().unwrap() - median).abs() < 1e-15,
+        "{s}"
+    );
+    assert!(s["p90_abs_difference"].as_f64().unwrap() >= median, "{s}");
+    assert!(s["chaos_floor_median"].as_f64().unwrap() >= 0.0, "{s}");
+    assert_eq!(s["reference_error_robots"], 2.min(n));
+    assert!(last_generation > 0);
+    // `--sample top 1`: one robot, the run's best over all generations.
+    let mut args = vec![
+        "fidelity",
+        "--db",
+        a.to_str().unwrap(),
+        "--sample",
+        "top",
+        "--top",
+        "1",
+        "--json",
+    ];
+    args.extend(reference);
+    let top: serde_json::Value = serde_json::from_str(&run_ok(&args)).unwrap();
+    assert_eq!(top["sample"], "top 1");
+    assert_eq!(top["robots"].as_array().unwrap().len(), 1);
+    assert!(
+        top["robots"][0]["stored_fitness"].as_f64().unwrap()
+            >= robots[0]["stored_fitness"].as_f64().unwrap()
+    );
+    // The table form, and a reference the control rate does not divide.
+    let mut args = vec!["fidelity", "--db", a.to_str().unwrap()];
+    args.extend(reference);
+    let table = run_ok(&args);
+    assert!(table.contains("|reference - stored| median"), "{table}");
+    assert!(table.contains("chaos floor"), "{table}");
+    assert!(
+        !table.contains("within 10%") && !table.contains("fine / stored"),
+        "{table}"
+    );
     let bad = command()
         .args([
             "fidelity",
@@ -472,10 +545,16 @@ fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_neve
         "fidelity",
         "--db",
         a.to_str().unwrap(),
+        "--sample",
+        "top",
         "--top",
         "1",
         "--physics-hz",
-        "90",
+        "80",
+        "--solver-iterations",
+        "1",
+        "--reference-error-robots",
+        "0",
         "--json",
     ]))
     .unwrap();
@@ -486,7 +565,19 @@ fn a_changed_fitness_is_not_reproduced_and_an_older_science_version_is_read_neve
         &format!("UPDATE individuals SET post_fitness = post_fitness + 1e-9 WHERE id = {id}"),
     );
     let out = command()
-        .args(["fidelity", "--db", a.to_str().unwrap(), "--top", "1"])
+        .args([
+            "fidelity",
+            "--db",
+            a.to_str().unwrap(),
+            "--sample",
+            "top",
+            "--top",
+            "1",
+            "--physics-hz",
+            "80",
+            "--reference-error-robots",
+            "0",
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());

@@ -136,7 +136,20 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
     run_ok(&[
         "study", "--preset", "smoke", "--runs", "2", "--seed", "1", "--db", d, "--quiet",
     ]);
-    run_ok(&["report", "--db", d, "--out", out.to_str().unwrap()]);
+    // A cheap reference (the tests' budget; the default is docs/science.md section 11's).
+    run_ok(&[
+        "report",
+        "--db",
+        d,
+        "--out",
+        out.to_str().unwrap(),
+        "--fidelity-physics-hz",
+        "80",
+        "--fidelity-solver-iterations",
+        "2",
+        "--fidelity-reference-error-robots",
+        "3",
+    ]);
 
     // The page names every analysis, and links figures that exist.
     let html = read(&out.join("report.html"));
@@ -400,60 +413,97 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         assert_eq!(listed.len(), 10.min(post.len()));
     }
 
-    // Fidelity: the 5 best robots with hinges of each condition, each stored fitness
-    // reproduced bit for bit (the CSV holds shortest round-trip numbers), the ratio fine /
-    // stored, and the figure on the page.
+    // Fidelity: the final population (robots valid, with hinges) of each condition's first
+    // evolving-body run, best first, each stored fitness reproduced bit for bit (the CSV holds
+    // shortest round-trip numbers), the difference reference - stored, and the figure.
     let fidelity = csv(&read(&tables.join("fidelity.csv")));
+    let populations = run_ok(&["export", "populations", "--db", d]);
+    let populations: Vec<Vec<u64>> = populations
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
     assert!(html.contains("figures/fidelity.png"));
+    let mut finer = 0;
     for cond in [
         "BFS Lamarckian",
         "BFS Darwinian",
         "Random Lamarckian",
         "Random Darwinian",
     ] {
-        let mut post: Vec<f64> = individuals
+        let rows: Vec<_> = fidelity.iter().filter(|r| r["condition"] == cond).collect();
+        assert!(!rows.is_empty(), "{cond}");
+        let run: u64 = rows[0]["run"].parse().unwrap();
+        let last = populations
+            .iter()
+            .filter(|p| p[0] == run)
+            .map(|p| p[1])
+            .max()
+            .unwrap();
+        let final_ids: Vec<u64> = populations
+            .iter()
+            .filter(|p| p[0] == run && p[1] == last)
+            .map(|p| p[3])
+            .collect();
+        let mut eligible: Vec<f64> = individuals
             .iter()
             .filter(|i| {
-                label(&i["query"], &i["system"]) == cond
-                    && i["body"] == "evolving"
+                i["run"].parse::<u64>().unwrap() == run
+                    && final_ids.contains(&i["id"].parse().unwrap())
                     && i["invalid"] == "0"
                     && num(i, "h") > 0.0
             })
             .map(|i| num(i, "post_fitness"))
             .collect();
-        post.sort_by(|a, b| b.total_cmp(a));
-        let rows: Vec<_> = fidelity.iter().filter(|r| r["condition"] == cond).collect();
-        assert_eq!(rows.len(), 5.min(post.len()), "{cond}");
+        eligible.sort_by(|a, b| b.total_cmp(a));
         let stored: Vec<f64> = rows.iter().map(|r| num(r, "stored_fitness")).collect();
-        assert_eq!(stored, post[..rows.len()].to_vec(), "{cond}");
+        assert_eq!(stored, eligible, "{cond}: the final population, best first");
         for r in rows {
+            assert_eq!(
+                r["run"].parse::<u64>().unwrap(),
+                run,
+                "one run per condition"
+            );
             assert_eq!(r["reproduced"], "yes", "{r:?}");
             assert_eq!(r["replayed_fitness"], r["stored_fitness"], "{r:?}");
-            let stored = num(r, "stored_fitness");
-            if stored > 0.0 {
-                close(
-                    num(r, "ratio"),
-                    num(r, "fine_fitness") / stored,
-                    "fidelity ratio",
-                );
-            } else {
-                assert_eq!(r["ratio"], "", "no ratio without progress: {r:?}");
-            }
+            close(
+                num(r, "difference"),
+                num(r, "reference_fitness") - num(r, "stored_fitness"),
+                "fidelity difference",
+            );
+            finer += usize::from(!r["finer_fitness"].is_empty());
         }
     }
-    // The finer setting is applied: the smoke runs' 40 Hz and the fine 240 Hz do not give
+    assert_eq!(finer, 3, "--fidelity-reference-error-robots 3");
+    // The summary: per condition and over all, the median |difference| recomputed.
+    let summary = csv(&read(&tables.join("fidelity_summary.csv")));
+    let all = summary.iter().find(|r| r["condition"] == "all").unwrap();
+    let abs: Vec<f64> = fidelity
+        .iter()
+        .map(|r| num(r, "difference").abs())
+        .collect();
+    let n = abs.len();
+    let median = crate::median_of(&abs);
+    assert_eq!(num(all, "robots"), n as f64);
+    close(
+        num(all, "median_abs_difference"),
+        median,
+        "median |difference|",
+    );
+    assert_eq!(num(all, "reference_error_robots"), 3.0);
+    // The reference is applied: the smoke runs' 40 Hz and the reference's 80 Hz do not give
     // the same fitness for every robot; the caption says the setting and the reproduction.
     assert!(
         fidelity
             .iter()
-            .any(|r| r["fine_fitness"] != r["stored_fitness"]),
-        "the finer setting changed no fitness: {fidelity:?}"
+            .any(|r| r["reference_fitness"] != r["stored_fitness"]),
+        "the reference changed no fitness: {fidelity:?}"
     );
-    assert!(html.contains("fine: 240 Hz, 4 solver iterations, full collision shapes"));
+    assert!(html.contains("reference: 80 Hz, 2 solver iterations of 6 PGS iterations, full collision shapes, contact prediction 0.02 m, contact recycling off"), "caption");
     assert!(html.contains("Every stored fitness was reproduced bit for bit"));
 
-    // `--fidelity-top 0` leaves the section out; a finer rate the control rate does not
-    // divide is refused, naming it.
+    // `--fidelity-sample none` leaves the section out; a reference rate the control rate does
+    // not divide is refused, naming it.
     let bare = dir.path().join("bare");
     run_ok(&[
         "report",
@@ -461,8 +511,8 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         d,
         "--out",
         bare.to_str().unwrap(),
-        "--fidelity-top",
-        "0",
+        "--fidelity-sample",
+        "none",
     ]);
     assert!(!bare.join("tables/fidelity.csv").exists());
     assert!(!bare.join("figures/fidelity.png").exists());
@@ -492,7 +542,19 @@ fn a_study_with_conditions_missing_gets_a_report_that_says_so() {
     run_ok(&[
         "run", "--preset", "smoke", "--seed", "3", "--db", d, "--quiet",
     ]);
-    let o = coevo(&["report", "--db", d, "--out", out.to_str().unwrap()]);
+    let o = coevo(&[
+        "report",
+        "--db",
+        d,
+        "--out",
+        out.to_str().unwrap(),
+        "--fidelity-physics-hz",
+        "80",
+        "--fidelity-solver-iterations",
+        "1",
+        "--fidelity-reference-error-robots",
+        "0",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(

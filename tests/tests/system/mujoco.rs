@@ -164,6 +164,61 @@ fn a_stored_robot_replays_in_mujoco_with_the_servo_targets_rapier_used() {
     // One row per control step of the episode: 5 s of the smoke preset at 5 Hz.
     let rows = csv.lines().count() - 2;
     assert_eq!(rows, 25, "{csv}");
+    // `coevo eval --targets` drives the same body open loop with those targets: the same
+    // episode as the closed-loop replay (the steering is in the targets), bit for bit.
+    let tree = dir.path().join("best-tree.json");
+    let read = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import sqlite3,sys; c=sqlite3.connect(sys.argv[1]); \
+             open(sys.argv[3],'w').write(c.execute('SELECT tree FROM individuals WHERE id = ?', \
+             (int(sys.argv[2]),)).fetchone()[0])",
+            db.to_str().unwrap(),
+            &best.to_string(),
+            tree.to_str().unwrap(),
+        ])
+        .status()
+        .expect("python3");
+    assert!(read.success());
+    let open_loop = coevo(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--targets",
+        targets.to_str().unwrap(),
+        "--sim-seconds",
+        "5",
+        "--json",
+    ]);
+    assert!(
+        open_loop.status.success(),
+        "{}",
+        String::from_utf8_lossy(&open_loop.stderr)
+    );
+    let open: Value = serde_json::from_slice(&open_loop.stdout).unwrap();
+    assert_eq!(open["open_loop"], true, "{open}");
+    assert_eq!(open["target_rows"].as_u64(), Some(rows as u64), "{open}");
+    assert_eq!(
+        open["displacement"].as_f64(),
+        rapier["displacement"].as_f64(),
+        "open loop {open}, replay {rapier}"
+    );
+    // A targets file for another body is refused, naming the file and the counts.
+    let short = dir.path().join("short.csv");
+    std::fs::write(&short, "t\n0\n").unwrap();
+    let refused = coevo(&[
+        "eval",
+        "--tree",
+        tree.to_str().unwrap(),
+        "--targets",
+        short.to_str().unwrap(),
+    ]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        err.contains("short.csv") && err.contains("0 hinge column(s)"),
+        "{err}"
+    );
     for which in MUJOCO {
         let r = mujoco_tool(&python(which), &[Path::new("replay"), &xml, &targets]);
         let what = format!("MuJoCo {}: {r}", which.1);
@@ -200,4 +255,45 @@ fn best_individual(csv: &str) -> u64 {
         })
         .map(|f| f[id].parse().unwrap())
         .expect("a robot with hinges")
+}
+
+/// `tools/engine_cost.py` (cost at equal accuracy, docs/science.md section 11) on two bodies of
+/// the evolved set, 2-s episodes and short ladders, in the current MuJoCo's venv: both engines
+/// are checked against their own references, each chosen step meets the tolerance, and the
+/// ratio of the costs is a positive number.
+#[test]
+fn the_equal_accuracy_tool_compares_both_engines_against_their_references() {
+    let dir = tempfile::tempdir().unwrap();
+    let tool = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/engine_cost.py");
+    let json = dir.path().join("cost.json");
+    let out = std::process::Command::new(python(MUJOCO[1]))
+        .arg(tool)
+        .args(["--coevo", bin_dir().join("coevo").to_str().unwrap()])
+        .args(["--out", dir.path().join("cache").to_str().unwrap()])
+        .args(["--bodies", "2", "--sim-seconds", "2", "--check-bodies", "0"])
+        .args(["--coevo-ladder", "40,240x8:full:off"])
+        .args(["--mujoco-ladder", "20,1"])
+        .args([
+            "--mujoco-reference-ms",
+            "1",
+            "--timing-repeats",
+            "0",
+            "--quiet",
+        ])
+        .args(["--tolerance", "0.5", "--json", json.to_str().unwrap()])
+        .output()
+        .expect("run engine_cost.py");
+    assert!(
+        out.status.success(),
+        "engine_cost.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["bodies"].as_array().unwrap().len(), 2, "{v}");
+    assert_eq!(v["meta"]["mujoco_version"], MUJOCO[1].1, "{v}");
+    for engine in ["coevo", "mujoco"] {
+        assert!(v["chosen"][engine].is_string(), "{engine}: {v}");
+    }
+    let ratio = v["ratio"]["total"].as_f64().unwrap();
+    assert!(ratio.is_finite() && ratio > 0.0, "{v}");
 }
