@@ -137,24 +137,9 @@ pub enum Command {
         /// Checked robots (evenly spread) also simulated twice as finely as the reference.
         #[arg(long, default_value_t = 10)]
         fidelity_reference_error_robots: usize,
-        /// The reference's physics rate (Hz; the control rate must divide it).
-        #[arg(long, default_value_t = 480)]
-        fidelity_physics_hz: u32,
-        /// The reference's solver iterations.
-        #[arg(long, default_value_t = 8)]
-        fidelity_solver_iterations: u32,
-        /// The reference's PGS iterations per solver iteration.
-        #[arg(long, default_value_t = 6)]
-        fidelity_pgs_iterations: u32,
-        /// The reference's colliders: full (every box) or plate.
-        #[arg(long, default_value = "full", value_parser = named::<CollisionShapes>)]
-        fidelity_collision: CollisionShapes,
-        /// The reference's speculative contact distance (m).
-        #[arg(long, default_value_t = 0.02)]
-        fidelity_contact_prediction_m: f64,
-        /// The reference's contact recycling: on or off.
-        #[arg(long, default_value = "off", value_parser = on_off, action = clap::ArgAction::Set)]
-        fidelity_contact_recycling: bool,
+        /// The Fidelity section's reference.
+        #[command(flatten)]
+        fidelity_reference: ReportReferenceArgs,
     },
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
@@ -442,6 +427,44 @@ pub struct ReferenceArgs {
     pub contact_recycling: bool,
 }
 
+/// The reference of `coevo report`'s Fidelity section: [`ReferenceArgs`] under `--fidelity-*`
+/// names (defaults: the converged reference of docs/science.md section 11).
+#[derive(Debug, Clone, Args)]
+pub struct ReportReferenceArgs {
+    /// The reference's physics rate (Hz; the control rate must divide it).
+    #[arg(long = "fidelity-physics-hz", default_value_t = 480)]
+    pub physics_hz: u32,
+    /// The reference's solver iterations.
+    #[arg(long = "fidelity-solver-iterations", default_value_t = 8)]
+    pub solver_iterations: u32,
+    /// The reference's PGS iterations per solver iteration.
+    #[arg(long = "fidelity-pgs-iterations", default_value_t = 6)]
+    pub pgs_iterations: u32,
+    /// The reference's colliders: full (every box) or plate.
+    #[arg(long = "fidelity-collision", default_value = "full", value_parser = named::<CollisionShapes>)]
+    pub collision: CollisionShapes,
+    /// The reference's speculative contact distance (m).
+    #[arg(long = "fidelity-contact-prediction-m", default_value_t = 0.02)]
+    pub contact_prediction_m: f64,
+    /// The reference's contact recycling: on or off.
+    #[arg(long = "fidelity-contact-recycling", default_value = "off", value_parser = on_off, action = clap::ArgAction::Set)]
+    pub contact_recycling: bool,
+}
+
+impl ReportReferenceArgs {
+    /// The reference these flags describe.
+    pub fn to_reference(&self) -> crate::fidelity::Reference {
+        crate::fidelity::Reference {
+            physics_hz: self.physics_hz,
+            solver_iterations: self.solver_iterations,
+            pgs_iterations: self.pgs_iterations,
+            collision: self.collision,
+            contact_prediction_m: self.contact_prediction_m,
+            contact_recycling: self.contact_recycling,
+        }
+    }
+}
+
 impl ReferenceArgs {
     /// The reference these flags describe.
     pub fn to_reference(&self) -> crate::fidelity::Reference {
@@ -641,26 +664,13 @@ mod tests {
     fn the_report_reference_flags_default_to_the_reference() {
         let cli = Cli::try_parse_from(["coevo", "report", "--db", "x", "--out", "y"]).unwrap();
         let Command::Report {
-            fidelity_physics_hz,
-            fidelity_solver_iterations,
-            fidelity_pgs_iterations,
-            fidelity_collision,
-            fidelity_contact_prediction_m,
-            fidelity_contact_recycling,
-            ..
+            fidelity_reference, ..
         } = cli.command
         else {
             panic!("not report")
         };
         assert_eq!(
-            crate::fidelity::Reference {
-                physics_hz: fidelity_physics_hz,
-                solver_iterations: fidelity_solver_iterations,
-                pgs_iterations: fidelity_pgs_iterations,
-                collision: fidelity_collision,
-                contact_prediction_m: fidelity_contact_prediction_m,
-                contact_recycling: fidelity_contact_recycling,
-            },
+            fidelity_reference.to_reference(),
             crate::fidelity::Reference::default()
         );
     }

@@ -144,12 +144,7 @@ fn run(cli: Cli) -> Result<()> {
             fidelity_runs,
             fidelity_top,
             fidelity_reference_error_robots,
-            fidelity_physics_hz,
-            fidelity_solver_iterations,
-            fidelity_pgs_iterations,
-            fidelity_collision,
-            fidelity_contact_prediction_m,
-            fidelity_contact_recycling,
+            fidelity_reference,
         } => {
             let sample = match (fidelity_sample.as_str(), fidelity_top) {
                 ("top", top) => Some(coevo_coordinator::fidelity::Sample::Top(top.unwrap_or(5))),
@@ -162,14 +157,7 @@ fn run(cli: Cli) -> Result<()> {
             let fidelity = sample.map(|sample| coevo_coordinator::report::fidelity::FidelityPlan {
                 sample,
                 runs_per_condition: fidelity_runs,
-                reference: coevo_coordinator::fidelity::Reference {
-                    physics_hz: fidelity_physics_hz,
-                    solver_iterations: fidelity_solver_iterations,
-                    pgs_iterations: fidelity_pgs_iterations,
-                    collision: fidelity_collision,
-                    contact_prediction_m: fidelity_contact_prediction_m,
-                    contact_recycling: fidelity_contact_recycling,
-                },
+                reference: fidelity_reference.to_reference(),
                 reference_error_robots: fidelity_reference_error_robots,
             });
             let store = Store::open_for_reading(&db)?;
