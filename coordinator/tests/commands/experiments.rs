@@ -504,6 +504,17 @@ fn fidelity_reproduces_the_sample_and_reports_in_fitness_units() {
         !table.contains("within 10%") && !table.contains("fine / stored"),
         "{table}"
     );
+    // `--top` without `--sample top` is refused, not silently ignored.
+    let lone_top = command()
+        .args(["fidelity", "--db", a.to_str().unwrap(), "--top", "3"])
+        .output()
+        .unwrap();
+    assert!(!lone_top.status.success());
+    assert!(
+        String::from_utf8_lossy(&lone_top.stderr).contains("--sample top"),
+        "{}",
+        String::from_utf8_lossy(&lone_top.stderr)
+    );
     let bad = command()
         .args([
             "fidelity",
