@@ -12,10 +12,16 @@ For each setting (a name and physics configuration keys) and each seed, this run
 
 then, setting by setting with the rounds alternating, `coevo bench --json --no-learning-job`
 for the projected cost of a paper run (`paper_run_core_hours`). It prints one Markdown table:
-pooled over the seeds, the median and 90th percentile of |reference - stored| (m), Spearman's
-rank correlation of stored and reference fitness (pooled, and the range over seeds), the chaos
-floor, the quick runs' CPU seconds, `paper_run_core_hours`, and whether the setting meets the
-criterion (median at most --max-median, Spearman at least --min-spearman). Usage:
+pooled over the seeds, the median and 90th percentile of |reference - stored| (m), the median
+signed difference, Spearman's rank correlation of stored and reference fitness (pooled, and the
+range over seeds), the chaos floor, the reference's own error and its chaos floor (on the
+--reference-error-robots of each run), the quick runs' CPU seconds, `paper_run_core_hours`, and
+whether the setting meets the criterion (median at most --max-median, Spearman at least
+--min-spearman). `--rounds 0` leaves the timings out: two calls with the same --out and
+disjoint settings can learn side by side, and a last call with every setting, started after
+both have finished, times them on a quiet machine (a call deletes and starts again any run of
+its settings without a `.done` marker, so two calls must never share a setting while one is
+learning). Usage:
 
     python3 tools/physics_settings.py --coevo target/release/coevo --out /tmp/settings \\
         --setting a40 physics_hz=40 armature=0.002 multibody_damping=0 \\
@@ -178,7 +184,8 @@ def main():
     p.add_argument("--reference-error-robots", type=int, default=0,
                    help="robots per run also simulated twice as finely as the reference")
     p.add_argument("--bench-runs", type=int, default=3, help="timed runs per body per round")
-    p.add_argument("--rounds", type=int, default=3, help="bench rounds, settings alternating")
+    p.add_argument("--rounds", type=int, default=3,
+                   help="bench rounds, settings alternating (0: no timings)")
     p.add_argument("--max-median", type=float, default=0.005, help="criterion: median |d| (m)")
     p.add_argument("--min-spearman", type=float, default=0.97, help="criterion: Spearman")
     a = p.parse_args()
@@ -211,26 +218,38 @@ def main():
         for name, keys in settings:
             hours[name].append(bench(a, name, keys, round_no))
 
-    print("| setting | seeds | robots | median abs. diff. (m) | 90th pct. (m) | Spearman "
-          "(pooled; per seed) | chaos floor median (m) | quick-run CPU s | "
-          "paper_run_core_hours | meets the criterion |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| setting | seeds | robots | median abs. diff. (m) | 90th pct. (m) | median signed (m) | "
+          "Spearman (pooled; per seed) | chaos floor median (m) | reference's own error, median "
+          "(robots) | reference's chaos floor, median | quick-run CPU s | paper_run_core_hours | "
+          "meets the criterion |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, keys in settings:
         robots = [r for fid, _ in learned[name] for r in fid["robots"]]
         diffs = [abs(r["difference"]) for r in robots]
         stored = [r["stored_fitness"] for r in robots]
         ref = [r["reference_fitness"] for r in robots]
         chaos = [abs(r["nudged_fitness"] - r["replayed_fitness"]) for r in robots]
+        # The reference against twice its rate and iterations, and nudged 1 µm under it, on the
+        # --reference-error-robots of each run.
+        finer = [abs(r["finer_fitness"] - r["reference_fitness"]) for r in robots
+                 if r.get("finer_fitness") is not None]
+        ref_chaos = [abs(r["reference_nudged_fitness"] - r["reference_fitness"]) for r in robots
+                     if r.get("reference_nudged_fitness") is not None]
+        signed = statistics.median(r["difference"] for r in robots)
+        fin = f"{statistics.median(finer):.4f} ({len(finer)})" if finer else "-"
+        rch = f"{statistics.median(ref_chaos):.4f}" if ref_chaos else "-"
         per_seed = [fid["summary"]["spearman"] for fid, _ in learned[name]]
         per_seed = [x for x in per_seed if x is not None]
         med, p90, rho = statistics.median(diffs), quantile(diffs, 0.9), spearman(stored, ref)
         cpu = statistics.fmean(cpu_seconds(st) for _, st in learned[name])
-        h = statistics.median(hours[name])
+        # --rounds 0: the learning and checks only (say, while another campaign shares the
+        # machine); the timings come from a later call with the same --out.
+        h = f"{statistics.median(hours[name]):.2f}" if hours[name] else "-"
         meets = "yes" if med <= a.max_median and rho >= a.min_spearman else "no"
         print(f"| {name} ({', '.join(f'{k}={v}' for k, v in keys.items())}) | {len(seeds)} | "
-              f"{len(robots)} | {med:.4f} | {p90:.4f} | {rho:.3f}; "
-              f"{min(per_seed):.2f} to {max(per_seed):.2f} | {statistics.median(chaos):.4f} | "
-              f"{cpu:.0f} | {h:.2f} | {meets} |")
+              f"{len(robots)} | {med:.4f} | {p90:.4f} | {signed:+.4f} | {rho:.3f}; "
+              f"{min(per_seed):.2f} to {max(per_seed):.2f} | {statistics.median(chaos):.2g} | "
+              f"{fin} | {rch} | {cpu:.0f} | {h} | {meets} |")
     return 0
 
 

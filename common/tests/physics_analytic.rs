@@ -45,12 +45,15 @@ const ASYMMETRIC: &str = r#"{"type":"core","rotation":0,"children":{
         "children":{"front":{"type":"hinge","rotation":0}}}}},
     "left":{"type":"hinge","rotation":0,"children":{}}}}"#;
 
-/// The study's physical model: the default settings without rapier's hidden multibody damping
-/// (`multibody_damping = 0`; science version 4's default keeps rapier's 0.1, which an analytic
-/// response cannot match: docs/science.md section 10).
+/// The study's physical model without armature unless a case names its own: no hidden
+/// multibody damping (`multibody_damping = 0`; science version 4's default keeps rapier's 0.1,
+/// which an analytic response cannot match: docs/science.md section 10). Armature 0 keeps the
+/// analytic cases' inertia the link's alone; the servo and pendulum cases set the study's
+/// 0.002 where they say so.
 fn study_model() -> PhysicsConfig {
     PhysicsConfig {
         multibody_damping: 0.0,
+        armature: 0.0,
         ..PhysicsConfig::default()
     }
 }
@@ -377,21 +380,24 @@ fn a_servo_step_response_matches_the_analytic_one_underdamped() {
 
 #[test]
 fn the_servo_error_at_the_studys_step() {
-    // For the record (the study's 40 Hz, 1 solver iteration): the implicit motor is far from
-    // the continuous servo at this step, whatever the engine does right. Only a loose bound:
-    // rapier's own recurrence is 8 and 14% of the step from the analytic curve (armature 0
-    // and 0.002); 25% leaves room for that and fails on a servo three times as damped.
+    // For the record (the default 40 Hz and 120 Hz, 1 solver iteration): the implicit motor is
+    // far from the continuous servo at a coarse step, whatever the engine does right. Only a loose bound: at 40 Hz rapier's own
+    // recurrence is 8 and 14% of the step from the analytic curve (armature 0 and 0.002); 25%
+    // leaves room for that and fails on a servo three times as damped. At 120 Hz it is 3.1 and
+    // 5.7%, held to 10%.
     let target = 0.1;
-    for armature in [0.0, 0.002] {
-        let c = servo_case(40, armature, target, 1.0);
-        c.report(&format!("servo 40 Hz, armature {armature}"), target);
-        eprintln!("  rapier   {:.5?}", &c.simulated[..8]);
-        eprintln!("  analytic {:.5?}", &c.analytic[..8]);
-        assert!(
-            c.error < 0.25 * target,
-            "40 Hz, armature {armature}: {:.1}% of the step from the analytic response",
-            100.0 * c.error / target
-        );
+    for (hz, bound) in [(40, 0.25), (120, 0.10)] {
+        for armature in [0.0, 0.002] {
+            let c = servo_case(hz, armature, target, 1.0);
+            c.report(&format!("servo {hz} Hz, armature {armature}"), target);
+            eprintln!("  rapier   {:.5?}", &c.simulated[..8]);
+            eprintln!("  analytic {:.5?}", &c.analytic[..8]);
+            assert!(
+                c.error < bound * target,
+                "{hz} Hz, armature {armature}: {:.1}% of the step from the analytic response",
+                100.0 * c.error / target
+            );
+        }
     }
 }
 

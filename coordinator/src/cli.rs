@@ -479,43 +479,50 @@ impl ReferenceArgs {
     }
 }
 
-/// Physics and task settings shared by `eval` and `bench` (defaults: the paper's).
+/// The physics defaults the flags below show: the science's own (`[physics]` of an
+/// experiment's configuration), so that a new science version changes them in one place.
+fn physics_default() -> coevo_common::config::PhysicsConfig {
+    coevo_common::config::PhysicsConfig::default()
+}
+
+/// Physics and task settings shared by `eval` and `bench` (defaults: the science's,
+/// docs/science.md section 10).
 #[derive(Debug, Clone, Args)]
 pub struct PhysicsArgs {
     /// Collision model: plate (core, bricks and hinge end plates collide; frames and servo
     /// bodies are mass only) or full (every box).
-    #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
+    #[arg(long, default_value_t = physics_default().collision_shapes, value_parser = named::<CollisionShapes>)]
     pub collision: CollisionShapes,
     /// Physics steps per simulated second.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = physics_default().physics_hz)]
     pub physics_hz: u32,
     /// Solver iterations per step.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = physics_default().solver_iterations)]
     pub solver_iterations: u32,
     /// Internal PGS iterations per solver iteration.
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = physics_default().pgs_iterations)]
     pub pgs_iterations: u32,
     /// How far apart two shapes may be for the solver to see a (speculative) contact (m).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = physics_default().contact_prediction_m)]
     pub contact_prediction_m: f64,
     /// rapier's contact recycling: on or off.
-    #[arg(long, default_value = "on", value_parser = on_off, action = clap::ArgAction::Set)]
+    #[arg(long, default_value = if physics_default().contact_recycling { "on" } else { "off" }, value_parser = on_off, action = clap::ArgAction::Set)]
     pub contact_recycling: bool,
     /// Reflected rotor inertia of each hinge (kg m^2; the study's model has 0.002).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = physics_default().armature)]
     pub armature: f64,
     /// Viscous damping on every angular dof of the multibody (N m s/rad): 0.1, rapier's
     /// default, is science version 4's; the study's model has 0.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = physics_default().multibody_damping)]
     pub multibody_damping: f64,
     /// Simulated seconds per episode.
-    #[arg(long, default_value_t = 40.0)]
+    #[arg(long, default_value_t = coevo_common::config::TaskConfig::default().sim_seconds)]
     pub sim_seconds: f64,
     /// Turn the closed-loop steering off.
     #[arg(long)]
     pub no_steering: bool,
     /// RevDE iterations after the initial population (9: 280 simulations).
-    #[arg(long, default_value_t = 9)]
+    #[arg(long, default_value_t = coevo_common::learn::RevDeConfig::default().iterations)]
     pub revde_iterations: usize,
 }
 
@@ -596,10 +603,10 @@ pub enum BodyCommand {
         /// The body tree.
         tree: PathBuf,
         /// Which boxes collide (as in the simulation): plate or full.
-        #[arg(long, default_value = "plate", value_parser = named::<CollisionShapes>)]
+        #[arg(long, default_value_t = physics_default().collision_shapes, value_parser = named::<CollisionShapes>)]
         collision: CollisionShapes,
         /// Each hinge's armature (kg m^2; the study's model has 0.002).
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = physics_default().armature)]
         armature: f64,
     },
     /// Develop a body genotype into a body tree and print the tree.

@@ -207,6 +207,8 @@ mod tests {
         // The study's 40 Hz physics, 5 Hz control: every 2 steps (20 Hz; 8 steps a control
         // period).
         assert_eq!(steps_per_frame(40, 5, 1600), 2);
+        // 120 Hz: every 8 steps (15 Hz; 24 steps a control period).
+        assert_eq!(steps_per_frame(120, 5, 4800), 8);
         // 45 Hz (science versions 1 to 3): every 3 steps.
         assert_eq!(steps_per_frame(45, 5, 1800), 3);
         // 240 Hz: every 16 steps (15 Hz).

@@ -181,6 +181,11 @@ fn golden_job() {
     let r = evaluate(&small_job()).unwrap();
     let (pre, post, weights) = bits(&r);
     let digest = weights.iter().fold(0u64, |h, w| h.rotate_left(7) ^ w);
+    // What to paste below when a science version changes these on purpose.
+    eprintln!(
+        "golden: pre {} ({pre:#x}), post {} ({post:#x}), weights digest {digest:#x}",
+        r.pre_fitness, r.post_fitness
+    );
     // Version 4: 40 Hz physics and a half-space ground (docs/science.md section 10).
     // Version 3: rapier's multibody arithmetic in another order (vendor/rapier3d/PATCHES.md).
     // (Version 2, a hinge in the core's column taking row 220, changed no 2-D body: this job's

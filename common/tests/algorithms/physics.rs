@@ -72,6 +72,8 @@ fn random_bodies(n: u64) -> Vec<(String, BodyTree)> {
 }
 
 fn assert_sane(name: &str, shapes: CollisionShapes, s: Sanity) {
+    // The figures of every body, for `--nocapture` (docs/science.md section 10 quotes the worst).
+    eprintln!("sanity {name} ({shapes:?}): {s:?}");
     assert!(
         s.joint_gap < 1e-3,
         "{name} ({shapes:?}): joint gap {} m",
