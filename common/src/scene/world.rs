@@ -304,18 +304,24 @@ impl Scene {
         })
     }
 
-    /// Each hinge's angle (rad, canonical order).
-    pub fn hinge_angles(&self) -> Vec<f64> {
+    /// One figure per hinge (canonical order) read from its multibody and its link; NaN for a
+    /// hinge whose joint is gone.
+    fn per_hinge(&self, read: impl Fn(&Multibody, &MultibodyLink) -> f32) -> Vec<f64> {
         self.hinges
             .iter()
             .map(|h| {
                 self.world
                     .multibody_joints
                     .get(h.joint)
-                    .and_then(|(mb, id)| mb.link(id))
-                    .map_or(f64::NAN, |l| f64::from(l.joint.coords()[3]))
+                    .and_then(|(mb, id)| mb.link(id).map(|l| read(mb, l)))
+                    .map_or(f64::NAN, f64::from)
             })
             .collect()
+    }
+
+    /// Each hinge's angle (rad, canonical order).
+    pub fn hinge_angles(&self) -> Vec<f64> {
+        self.per_hinge(|_, l| l.joint.coords()[3])
     }
 
     /// The sanity figures of the current instant.
@@ -365,16 +371,7 @@ impl Scene {
     /// an implicit torque -damping x angular velocity, which rapier sets to 0.1 by default for
     /// every free angular dof.
     pub fn joint_damping(&self) -> Vec<f64> {
-        self.hinges
-            .iter()
-            .map(|h| {
-                self.world
-                    .multibody_joints
-                    .get(h.joint)
-                    .and_then(|(mb, id)| mb.link(id).map(|l| mb.damping()[l.assembly_id()]))
-                    .map_or(f64::NAN, f64::from)
-            })
-            .collect()
+        self.per_hinge(|mb, l| mb.damping()[l.assembly_id()])
     }
 
     /// For tests and analytic checks: the robot's mechanical energy (J): every link's kinetic
