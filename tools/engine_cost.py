@@ -22,8 +22,8 @@ Design (every choice is a flag):
   settling, in both engines); the displacement is the core's (coevo's link 0, MuJoCo's body
   `link0`, the one with the free joint) in the floor plane from t = 0 to the end.
 * **Physics.** The study's model: armature --armature (0.002 kg m^2) on every hinge, no joint
-  damping (coevo's --multibody-damping 0, passed explicitly: science version 4's default keeps
-  rapier's 0.1; the tool checks that the MJCF has no
+  damping (coevo's --multibody-damping 0, passed explicitly whatever the default: science
+  versions 1 to 4 kept rapier's 0.1; the tool checks that the MJCF has no
   damping on any dof and the armature asked for). MuJoCo runs the MJCF of `coevo body mjcf`
   (same boxes, masses, joints, limits, floor, kp = 1 / kd = 0.05 servos clamped to +-0.948 N m)
   with its own defaults for everything but the timestep and the integrator (Newton solver, 100

@@ -22,10 +22,11 @@ pub enum SelfCollision {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
-    /// Physics steps per simulated second. 40 since science version 4 (45 before): measured
-    /// within the same sanity bounds and with about as many learned robots within 10% of the
-    /// fine reference as 45, for 12% fewer instructions; at 35 and 30 learned gaits exploit the
-    /// coarse step (docs/science.md section 10).
+    /// Physics steps per simulated second. 120 since science version 5, with the study's model
+    /// (armature, no hidden damping): one step past the knee of the cost-against-error curve of
+    /// learned robots against the converged reference (80 Hz), and the lowest rate measured
+    /// that keeps ground penetration within its 5 mm bound (docs/science.md section 11). 40 in
+    /// version 4 (45 before), with rapier's hidden damping.
     pub physics_hz: u32,
     /// Solver iterations (substeps) per step.
     pub solver_iterations: u32,
@@ -46,18 +47,16 @@ pub struct PhysicsConfig {
     /// (its bounding box is infinite), robot-robot pairs are.
     pub contact_recycling: bool,
     /// Reflected rotor inertia added to each hinge's joint-space inertia (kg m^2), MuJoCo's
-    /// `armature`: the study's model (Revolve2 1.2.4) sets 0.002; science versions 1 to 4 have
-    /// 0 (docs/science.md section 10).
+    /// `armature`: 0.002, the study's model (Revolve2 1.2.4), since science version 5;
+    /// versions 1 to 4 had 0 (docs/science.md section 10).
     pub armature: f64,
     /// Viscous damping on every angular degree of freedom of the robot's multibody (N m s /
     /// rad): on each hinge, besides the servo's `servo_kd`, and on the core's rotation against
-    /// the world. rapier puts 0.1 on every one "for stability", and science versions 1 to 4
-    /// keep it (the default here, so their results stay bit for bit): each hinge's damping is
-    /// then 0.15 instead of the study's 0.05, and the core's rotation is braked by a drag no
-    /// robot has. Found by the servo's analytic step response
-    /// (common/tests/physics_analytic.rs); the study's MuJoCo model has none, and 0 is the
-    /// model the next science version takes with a rate chosen by measurement
-    /// (docs/science.md sections 10 and 11).
+    /// the world. rapier puts 0.1 on every one "for stability"; science versions 1 to 4 kept it
+    /// without knowing (each hinge's damping was then 0.15 instead of the study's 0.05, and the
+    /// core's rotation was braked by a drag no robot has). Found by the servo's analytic step
+    /// response (common/tests/physics_analytic.rs). 0 since science version 5: the study's
+    /// MuJoCo model has none (docs/science.md sections 10 and 11).
     pub multibody_damping: f64,
     /// Whether non-adjacent robot parts collide.
     pub self_collision: SelfCollision,
@@ -78,14 +77,14 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         PhysicsConfig {
-            physics_hz: 40,
+            physics_hz: 120,
             solver_iterations: 1,
             pgs_iterations: 6,
             collision_shapes: CollisionShapes::Plate,
             contact_prediction_m: 0.02,
             contact_recycling: true,
-            armature: 0.0,
-            multibody_damping: 0.1,
+            armature: 0.002,
+            multibody_damping: 0.0,
             self_collision: SelfCollision::Nonadjacent,
             friction: 1.0,
             servo_kp: 1.0,
@@ -312,16 +311,16 @@ mod tests {
     fn defaults_are_valid_and_the_studys() {
         let c = EvalConfig::default();
         c.validate().unwrap();
-        // 40-s episodes at 40 Hz (science version 4; docs/science.md section 10), rapier's
-        // multibody damping kept, no armature, contact recycling on.
-        assert_eq!(c.steps(), 1600);
+        // 40-s episodes at 120 Hz, the study's model: no hidden multibody damping, armature
+        // 0.002; contact recycling on (science version 5; docs/science.md sections 10 and 11).
+        assert_eq!(c.steps(), 4800);
         assert_eq!(
             (
                 c.physics.multibody_damping,
                 c.physics.armature,
                 c.physics.contact_recycling
             ),
-            (0.1, 0.0, true)
+            (0.0, 0.002, true)
         );
         assert_eq!(c.learning.budget(), 280);
     }

@@ -34,4 +34,4 @@ pub mod task;
 
 /// The version of the science: every stored result carries it. Bump it whenever a change
 /// alters any computed value (golden tests catch accidental changes).
-pub const SCIENCE_VERSION: u32 = 4;
+pub const SCIENCE_VERSION: u32 = 5;

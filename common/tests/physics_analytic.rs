@@ -46,8 +46,8 @@ const ASYMMETRIC: &str = r#"{"type":"core","rotation":0,"children":{
     "left":{"type":"hinge","rotation":0,"children":{}}}}"#;
 
 /// The study's physical model without armature unless a case names its own: no hidden
-/// multibody damping (`multibody_damping = 0`; science version 4's default keeps rapier's 0.1,
-/// which an analytic response cannot match: docs/science.md section 10). Armature 0 keeps the
+/// multibody damping (`multibody_damping = 0`, the default since science version 5; versions 1
+/// to 4 kept rapier's 0.1, which an analytic response cannot match: docs/science.md section 10). Armature 0 keeps the
 /// analytic cases' inertia the link's alone; the servo and pendulum cases set the study's
 /// 0.002 where they say so.
 fn study_model() -> PhysicsConfig {
@@ -380,7 +380,7 @@ fn a_servo_step_response_matches_the_analytic_one_underdamped() {
 
 #[test]
 fn the_servo_error_at_the_studys_step() {
-    // For the record (the default 40 Hz and 120 Hz, 1 solver iteration): the implicit motor is
+    // For the record (the default 120 Hz and version 4's 40 Hz, 1 solver iteration): the implicit motor is
     // far from the continuous servo at a coarse step, whatever the engine does right. Only a loose bound: at 40 Hz rapier's own
     // recurrence is 8 and 14% of the step from the analytic curve (armature 0 and 0.002); 25%
     // leaves room for that and fails on a servo three times as damped. At 120 Hz it is 3.1 and
@@ -412,11 +412,20 @@ fn hinges_have_no_damping_besides_the_servo() {
         "rapier's multibody damps every hinge with {d:?} N m s/rad besides the servo's kd = {}",
         physics.servo_kd
     );
-    // Science version 4's default keeps rapier's 0.1 on every hinge (and the core's rotation):
-    // the default is pinned here so that changing it is a deliberate science change.
-    let v4 = Scene::new(&layout(PLUS_4_HINGE_BRICK_LIMBS), &PhysicsConfig::default());
-    assert_eq!(PhysicsConfig::default().multibody_damping, 0.1);
-    assert!(v4.joint_damping().iter().all(|&x| (x - 0.1).abs() < 1e-7));
+    // Since science version 5 the default is the study's model (no hidden damping, armature
+    // 0.002), pinned here so that changing it is a deliberate science change.
+    let default = PhysicsConfig::default();
+    assert_eq!((default.multibody_damping, default.armature), (0.0, 0.002));
+    let d = Scene::new(&layout(PLUS_4_HINGE_BRICK_LIMBS), &default).joint_damping();
+    assert!(d.iter().all(|&x| x == 0.0), "{d:?}");
+    // Versions 1 to 4's model stays reachable: `multibody_damping = 0.1` is rapier's own value
+    // on every hinge (and the core's rotation).
+    let v4 = PhysicsConfig {
+        multibody_damping: 0.1,
+        ..default
+    };
+    let d = Scene::new(&layout(PLUS_4_HINGE_BRICK_LIMBS), &v4).joint_damping();
+    assert!(d.iter().all(|&x| (x - 0.1).abs() < 1e-7), "{d:?}");
 }
 
 /// A core on the ground under gravity tilted by `atan(slope)` about the world y axis (the

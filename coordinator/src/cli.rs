@@ -179,7 +179,7 @@ pub enum Command {
 /// experiment keeps its stored configuration).
 #[derive(Debug, Clone, Args)]
 pub struct ConfigArgs {
-    /// The starting configuration: paper (the paper's numbers), quick (about 10 minutes of
+    /// The starting configuration: paper (the paper's numbers), quick (about 13 minutes of
     /// 2 cores for a run), smoke (seconds, for tests).
     #[arg(long, default_value = "paper", conflicts_with = "resume")]
     pub preset: String,
@@ -511,8 +511,8 @@ pub struct PhysicsArgs {
     /// Reflected rotor inertia of each hinge (kg m^2; the study's model has 0.002).
     #[arg(long, default_value_t = physics_default().armature)]
     pub armature: f64,
-    /// Viscous damping on every angular dof of the multibody (N m s/rad): 0.1, rapier's
-    /// default, is science version 4's; the study's model has 0.
+    /// Viscous damping on every angular dof of the multibody (N m s/rad): 0, the study's
+    /// model, since science version 5; 0.1, rapier's default, in versions 1 to 4.
     #[arg(long, default_value_t = physics_default().multibody_damping)]
     pub multibody_damping: f64,
     /// Simulated seconds per episode.

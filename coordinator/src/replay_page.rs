@@ -204,10 +204,10 @@ mod tests {
 
     #[test]
     fn frames_come_at_15_hz_or_more_never_below_the_control_rate_and_end_on_the_last_step() {
-        // The study's 40 Hz physics, 5 Hz control: every 2 steps (20 Hz; 8 steps a control
+        // Science version 4's 40 Hz physics, 5 Hz control: every 2 steps (20 Hz; 8 steps a control
         // period).
         assert_eq!(steps_per_frame(40, 5, 1600), 2);
-        // 120 Hz: every 8 steps (15 Hz; 24 steps a control period).
+        // The default 120 Hz: every 8 steps (15 Hz; 24 steps a control period).
         assert_eq!(steps_per_frame(120, 5, 4800), 8);
         // 45 Hz (science versions 1 to 3): every 3 steps.
         assert_eq!(steps_per_frame(45, 5, 1800), 3);
@@ -233,10 +233,10 @@ mod tests {
         let weights = robot.brain.extract(&crate::robots::random_brain(1));
         let (rec, episode) = record(&plus(), &weights, &config, "a </script> robot").unwrap();
         assert_eq!(rec.links, 6);
-        // 2 s at 40 Hz, a frame every 2 steps, and the initial one.
-        assert_eq!(rec.frames.len(), 41);
+        // 2 s at 120 Hz, a frame every 8 steps, and the initial one.
+        assert_eq!(rec.frames.len(), 31);
         assert!(rec.frames.iter().all(|f| f.len() == rec.links * 7));
-        assert!((rec.frame_dt - 1.0 / 20.0).abs() < 1e-12);
+        assert!((rec.frame_dt - 1.0 / 15.0).abs() < 1e-12);
         assert!((rec.sim_seconds - 2.0).abs() < 1e-9);
         // The core ends where the episode's last sample says.
         let last = rec.frames.last().unwrap();

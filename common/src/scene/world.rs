@@ -214,8 +214,9 @@ impl Scene {
         }
         // rapier gives every angular dof of a multibody (each hinge's and the free root's
         // three) a viscous damping of 0.1 "for stability"; the study's model has none besides
-        // the servo's kd. `multibody_damping` replaces it on exactly those dofs (0.1 by default:
-        // science version 4 kept rapier's; 0 is the study's model: docs/science.md section 10).
+        // the servo's kd. `multibody_damping` replaces it on exactly those dofs (0, the study's
+        // model, since science version 5; versions 1 to 4 kept rapier's 0.1: docs/science.md
+        // section 10).
         let damping = physics.multibody_damping as f32;
         if let Some((_, first)) = hinges.first()
             && let Some((mb, _)) = world.multibody_joints.get_mut(first.joint)

@@ -186,11 +186,13 @@ fn golden_job() {
         "golden: pre {} ({pre:#x}), post {} ({post:#x}), weights digest {digest:#x}",
         r.pre_fitness, r.post_fitness
     );
+    // Version 5: the study's model (armature 0.002, no hidden multibody damping) at 120 Hz
+    // (docs/science.md sections 10 and 11).
     // Version 4: 40 Hz physics and a half-space ground (docs/science.md section 10).
     // Version 3: rapier's multibody arithmetic in another order (vendor/rapier3d/PATCHES.md).
     // (Version 2, a hinge in the core's column taking row 220, changed no 2-D body: this job's
     // numbers were version 1's.)
-    assert_eq!(SCIENCE_VERSION, 4);
+    assert_eq!(SCIENCE_VERSION, 5);
     assert_eq!(pre, GOLDEN_PRE, "pre-learning fitness {}", r.pre_fitness);
     assert_eq!(
         post, GOLDEN_POST,
@@ -200,12 +202,13 @@ fn golden_job() {
     assert_eq!(digest, GOLDEN_WEIGHTS);
 }
 
-// Version 4: -0.011295248814567742 and 0.026066052772975162, another candidate learned (version
-// 3: -0.008267322117207977 and 0.020016836199117587; version 2: -0.008260579380000545 and
-// 0.020016990626211352, the same candidate as version 3's).
-const GOLDEN_PRE: u64 = 0xbf8721f6a211ec29;
-const GOLDEN_POST: u64 = 0x3f9ab10f30c86fa8;
-const GOLDEN_WEIGHTS: u64 = 0x51d6291328b63b1;
+// Version 5: -0.010768729325940408 and 0.017213135587483365 (version 4: -0.011295248814567742
+// and 0.026066052772975162, another candidate learned; version 3: -0.008267322117207977 and
+// 0.020016836199117587; version 2: -0.008260579380000545 and 0.020016990626211352, the same
+// candidate as version 3's).
+const GOLDEN_PRE: u64 = 0xbf860dea6231f37a;
+const GOLDEN_POST: u64 = 0x3f91a051f9a3b0fa;
+const GOLDEN_WEIGHTS: u64 = 0xe1c8fd94b9ffcf6d;
 
 #[test]
 fn invalid_jobs_get_clear_errors() {

@@ -56,7 +56,7 @@ impl Default for ExperimentConfig {
 pub enum Preset {
     /// Exactly the paper's numbers.
     Paper,
-    /// The same algorithms, sized to finish in about 10 minutes on 2 cores.
+    /// The same algorithms, sized to finish in about 13 minutes on 2 cores (science version 5).
     Quick,
     /// A few seconds on 2 cores, for tests and CI.
     Smoke,

@@ -491,7 +491,7 @@ fn a_smoke_study_report_has_every_file_and_the_numbers_of_the_export() {
         "median |difference|",
     );
     assert_eq!(num(all, "reference_error_robots"), 3.0);
-    // The reference is applied: the smoke runs' 40 Hz and the reference's 80 Hz do not give
+    // The reference is applied: the smoke runs' 120 Hz and the reference's 80 Hz do not give
     // the same fitness for every robot; the caption says the setting and the reproduction.
     assert!(
         fidelity
