@@ -15,6 +15,7 @@ use crate::experiment::config::{ConfigError, ExperimentConfig, Preset};
 use crate::experiment::driver::{self, DriveSummary};
 use crate::progress::Progress;
 use crate::shutdown::StopSignal;
+use crate::storage::writer_lock::WriterLock;
 use crate::storage::{JournalMode, Store, StoreError};
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -47,6 +48,9 @@ pub enum ExecutionError {
     /// The database.
     #[error(transparent)]
     Store(#[from] StoreError),
+    /// The database is in use by another coordinator.
+    #[error(transparent)]
+    InUse(#[from] crate::storage::writer_lock::LockError),
     /// The listen address cannot be bound.
     #[error("cannot listen on {addr}: {source}")]
     Listen {
@@ -255,7 +259,8 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
 /// experiment keys and `plan`, or (with `resume`) opens the stored one; in `journal` mode
 /// when given (a new database: WAL otherwise; a resumed one keeps its own), with a warning
 /// when the database is in WAL mode on a network file system. In WAL mode its checkpoints
-/// run on a thread of their own ([`crate::storage::checkpoint`]).
+/// run on a thread of their own ([`crate::storage::checkpoint`]). The database is claimed
+/// first ([`WriterLock`]): a second coordinator on it is refused, naming the first.
 pub fn open_experiment(
     config: &ConfigArgs,
     experiment_toml: Option<&str>,
@@ -264,6 +269,14 @@ pub fn open_experiment(
     journal: Option<JournalMode>,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<Store, ExecutionError> {
+    // Before anything is read or written (a resume may migrate the schema).
+    let lock = WriterLock::acquire(db, &this_process())?;
+    if !lock.held() {
+        tracing::warn!(
+            db = %db.display(),
+            "the file system of the database does not support locks: a second coordinator on it cannot be refused (start only one)"
+        );
+    }
     let mut store = if resume {
         if experiment_toml.is_some() {
             return Err(ExecutionError::Setting(
@@ -287,8 +300,26 @@ pub fn open_experiment(
             "the database is on a network file system ({fs}) in WAL mode, which SQLite does not support there: use --journal-mode delete (or a local disk)"
         );
     }
+    store.hold(lock);
     store.checkpoint_in_background()?;
     Ok(store)
+}
+
+/// This coordinator, as the lock file names it: process id, host and start time.
+fn this_process() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|h| h.trim().to_string())
+        .ok()
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "an unknown host".into());
+    let since = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    format!(
+        "pid {} on {host}, since unix time {since}",
+        std::process::id()
+    )
 }
 
 fn create_experiment(

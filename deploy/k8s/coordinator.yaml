@@ -5,6 +5,10 @@
 # and it resumes the study from its volume (--resume once the database exists); a study that
 # is already complete ends at once. Delete the Job (and the worker Job)
 # to start another study; the volume keeps the database until its claim is deleted.
+# One coordinator per database: the claim is ReadWriteOncePod (ReadWriteOnce lets two pods on
+# one node mount it) and a replacement pod is started only once the old one has terminated
+# (podReplacementPolicy: Failed), so a pod that drains is never joined by a second coordinator;
+# coevo itself refuses a second one too (it locks /data/study.sqlite.lock while it runs).
 apiVersion: v1
 kind: Service
 metadata:
@@ -22,7 +26,7 @@ kind: PersistentVolumeClaim
 metadata:
   name: coevo-data
 spec:
-  accessModes: ["ReadWriteOnce"]
+  accessModes: ["ReadWriteOncePod"]
   resources:
     requests:
       storage: 20Gi
@@ -34,6 +38,7 @@ metadata:
 spec:
   # Restarts of a failed coordinator resume the study; after this many it is left failed.
   backoffLimit: 10
+  podReplacementPolicy: Failed
   template:
     metadata:
       labels:

@@ -38,12 +38,19 @@ if [ ! -s "$token" ]; then
   (umask 077 && head -c 24 /dev/urandom | base64 >"$token.tmp" && mv "$token.tmp" "$token")
 fi
 host=${SLURMD_NODENAME:-$(hostname)}
+db=$dir/study.sqlite
+# One coordinator per database: a second submission while one runs is refused here, before it
+# touches the address file the workers follow (coevo would refuse it too, but later). The
+# running coordinator holds an flock on study.sqlite.lock; `flock -n` tries it and lets go.
+if [ -e "$db.lock" ] && ! flock -n "$db.lock" true; then
+  echo "refusing to start: $db is in use by another coordinator ($(cat "$db.lock" 2>/dev/null || echo unknown)); scancel it first, or set another COEVO_DIR" >&2
+  exit 1
+fi
 rm -f "$dir/study.complete"
 # Written before the coordinator listens: workers retry until it does (and follow the file
 # when a resubmission lands on another node).
 echo "http://$host:$port" >"$dir/coordinator.url.tmp"
 mv "$dir/coordinator.url.tmp" "$dir/coordinator.url"
-db=$dir/study.sqlite
 if [ -s "$db" ]; then
   args=(study --resume --db "$db")
 else

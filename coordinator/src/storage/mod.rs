@@ -7,6 +7,7 @@
 pub mod checkpoint;
 pub mod file_system;
 pub mod schema;
+pub mod writer_lock;
 
 use crate::experiment::config::ExperimentConfig;
 use crate::experiment::ea::{Individual, IndividualId};
@@ -181,9 +182,18 @@ pub struct Store {
     checkpointer: Option<checkpoint::Checkpointer>,
     conn: Connection,
     path: PathBuf,
+    // Dropped last: the lock outlives the connection, so nobody else writes before this
+    // process has closed the file.
+    writer_lock: Option<writer_lock::WriterLock>,
 }
 
 impl Store {
+    /// Keeps `lock` (this database's [`writer_lock::WriterLock`]) for as long as the store
+    /// lives: what a coordinator does, so that no second one writes here meanwhile.
+    pub fn hold(&mut self, lock: writer_lock::WriterLock) {
+        self.writer_lock = Some(lock);
+    }
+
     fn err(&self) -> impl Fn(rusqlite::Error) -> StoreError + '_ {
         |source| StoreError::Sqlite {
             path: self.path.clone(),
@@ -324,6 +334,7 @@ impl Store {
             checkpointer: None,
             conn,
             path: path.to_path_buf(),
+            writer_lock: None,
         };
         store.tune()?;
         store.set_journal_mode(journal)?;
@@ -442,6 +453,7 @@ impl Store {
             checkpointer: None,
             conn,
             path: path.to_path_buf(),
+            writer_lock: None,
         };
         if !read_only {
             store.tune()?;

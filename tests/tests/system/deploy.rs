@@ -144,10 +144,17 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         "OnFailure"
     );
     assert!(set["spec"]["completions"].is_null() && set["spec"]["parallelism"].is_null());
+    // One coordinator per database: no replacement pod while the old one still drains, and a
+    // claim that one pod alone can mount.
+    assert_eq!(set["spec"]["podReplacementPolicy"], "Failed");
     let claim = coordinator
         .iter()
         .find(|d| d["kind"] == "PersistentVolumeClaim")
         .expect("a volume claim for the database");
+    assert_eq!(
+        claim["spec"]["accessModes"].as_sequence().unwrap(),
+        &vec![Value::from("ReadWriteOncePod")]
+    );
     let data = set["spec"]["template"]["spec"]["volumes"]
         .as_sequence()
         .unwrap()

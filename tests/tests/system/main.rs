@@ -4,6 +4,7 @@
 //! every core at once instead of one binary after another: each module is one part.
 
 mod browser;
+mod cluster;
 mod deploy;
 mod distributed;
 mod mujoco;

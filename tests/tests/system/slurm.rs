@@ -95,6 +95,24 @@ fn the_slurm_scripts_run_a_study_through_a_wall_time_signal_to_the_local_results
             .mode();
         assert_eq!(mode & 0o077, 0, "the token is readable only by its owner");
     }
+    // A second submission while the first runs: refused before it touches the address file
+    // the workers follow, naming the first.
+    let mut twice = coordinator(dir.path(), free_port(), "99");
+    let status = wait_exit(&mut twice, LONG).expect("the second submission ends");
+    assert_eq!(status.code(), Some(1));
+    let log = log_of(dir.path(), "coordinator");
+    assert!(
+        log.contains(&format!(
+            "refusing to start: {} is in use by another coordinator (pid ",
+            db.display()
+        )),
+        "{log}"
+    );
+    assert!(!log.contains("SLURM job 99"), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(shared.join("coordinator.url")).unwrap(),
+        format!("http://127.0.0.1:{port}\n")
+    );
     // `coevo status` while the study runs (read-only, beside the writer).
     let status = status_json(&db);
     assert_eq!(status["runs"].as_array().unwrap().len(), 8);
