@@ -236,7 +236,7 @@ impl EvalConfig {
         check(nonneg(p.gravity), "physics.gravity", p.gravity, ">= 0")?;
         let c = &self.control;
         check(
-            c.control_hz >= 1 && p.physics_hz % c.control_hz == 0,
+            c.control_hz >= 1 && p.physics_hz.is_multiple_of(c.control_hz),
             "control.control_hz",
             c.control_hz,
             "a divisor of physics.physics_hz",
@@ -261,7 +261,7 @@ impl EvalConfig {
             "(0, 3600]",
         )?;
         check(
-            t.sample_hz >= 1 && p.physics_hz % t.sample_hz == 0,
+            t.sample_hz >= 1 && p.physics_hz.is_multiple_of(t.sample_hz),
             "task.sample_hz",
             t.sample_hz,
             "a divisor of physics.physics_hz",

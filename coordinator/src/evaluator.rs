@@ -64,7 +64,7 @@ pub fn science(threads: usize) -> EvalFn {
 /// with an evaluation error, like a body the science refuses.
 pub fn synthetic(fail_every: u64) -> EvalFn {
     Arc::new(move |job: &Job| {
-        if fail_every > 0 && job.seed % fail_every == 0 {
+        if fail_every > 0 && job.seed.is_multiple_of(fail_every) {
             return Err(JobFailure::new(
                 FailureKind::Evaluation,
                 format!("synthetic failure (seed {})", job.seed),

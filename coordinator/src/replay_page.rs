@@ -37,7 +37,7 @@ pub fn steps_per_frame(physics_hz: u32, control_hz: u32, steps: u64) -> u64 {
     let grid = gcd(control_every, steps.max(1));
     (1..=grid)
         .rev()
-        .find(|d| grid % d == 0 && u64::from(physics_hz) / d >= u64::from(FRAME_HZ))
+        .find(|d| grid.is_multiple_of(*d) && u64::from(physics_hz) / d >= u64::from(FRAME_HZ))
         .unwrap_or(1)
 }
 

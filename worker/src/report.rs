@@ -56,7 +56,7 @@ pub async fn deliver(session: &Session, mut request: ReportResultRequest, slot: 
                     session.set_fatal(&f);
                     return Delivery::Fatal;
                 }
-                if tries == 1 || tries % 20 == 0 {
+                if tries == 1 || tries.is_multiple_of(20) {
                     tracing::warn!(job = request.job_id, tries, status = %s, "cannot deliver a result yet; keeping it and retrying");
                 }
                 tokio::time::sleep(pause).await;

@@ -320,10 +320,10 @@ impl JobQueue {
             if e.state != JobState::Queued {
                 continue;
             }
-            if e.failures.iter().any(|f| f.worker == worker) {
-                if let Some(list) = active.take() {
-                    listed = list();
-                }
+            if e.failures.iter().any(|f| f.worker == worker)
+                && let Some(list) = active.take()
+            {
+                listed = list();
             }
             if e.failures.iter().any(|f| f.worker == worker)
                 && listed
