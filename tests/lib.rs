@@ -383,3 +383,58 @@ pub fn python_venv(name: &str, requirement: &str) -> PathBuf {
     std::fs::write(&marker, requirement).expect("venv marker");
     python
 }
+
+/// A raw gRPC client of the coordinator's protocol, for fake workers and protocol probes.
+pub mod raw_client {
+    use coevo_proto::v1::coordinator_client::CoordinatorClient;
+    use std::time::Duration;
+    use tonic::transport::Channel;
+
+    /// The client, with its token on every call.
+    pub type Client =
+        CoordinatorClient<tonic::service::interceptor::InterceptedService<Channel, Token>>;
+
+    /// Sends `Bearer TOKEN`.
+    #[derive(Clone)]
+    pub struct Token(pub &'static str);
+
+    impl tonic::service::Interceptor for Token {
+        fn call(
+            &mut self,
+            mut req: tonic::Request<()>,
+        ) -> Result<tonic::Request<()>, tonic::Status> {
+            req.metadata_mut().insert(
+                "authorization",
+                format!("Bearer {}", self.0).parse().expect("ascii"),
+            );
+            Ok(req)
+        }
+    }
+
+    /// Connects to the coordinator on loopback `port` with `token` (retrying while it starts).
+    pub async fn client(port: u16, token: &'static str) -> Client {
+        for _ in 0..400 {
+            if let Ok(ch) = Channel::from_shared(format!("http://127.0.0.1:{port}"))
+                .expect("a url")
+                .connect()
+                .await
+            {
+                return CoordinatorClient::with_interceptor(ch, Token(token))
+                    .max_encoding_message_size(64 * 1024 * 1024)
+                    .max_decoding_message_size(64 * 1024 * 1024);
+            }
+            tokio::time::sleep(Duration::from_millis(25)).await;
+        }
+        panic!("the coordinator does not answer");
+    }
+
+    /// A registration of this build's versions.
+    pub fn register(name: &str, slots: u32) -> coevo_proto::v1::RegisterRequest {
+        coevo_proto::v1::RegisterRequest {
+            worker_name: name.into(),
+            slots,
+            protocol_version: coevo_proto::PROTOCOL_VERSION,
+            science_version: coevo_common::SCIENCE_VERSION,
+        }
+    }
+}

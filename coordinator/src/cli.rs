@@ -236,6 +236,12 @@ pub struct ExecutionArgs {
     /// ... or that failed this many times in all (default 3; `[dispatch] poison_failures`).
     #[arg(long)]
     pub poison_failures: Option<usize>,
+    /// The job deadline, in seconds: a lease held this long without a result is taken back
+    /// (a hang is a failure: it counts toward the poison rule) and its worker told to drop it
+    /// (default: 20 times the slowest result so far, never under 600; `[dispatch]
+    /// job_timeout_secs`).
+    #[arg(long)]
+    pub job_timeout_secs: Option<u64>,
     /// On SIGTERM or SIGINT: how long to wait for the jobs in flight before exiting, in
     /// seconds (default 60; `[dispatch] drain_timeout_secs`). A second signal exits at once.
     #[arg(long)]

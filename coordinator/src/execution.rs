@@ -81,6 +81,8 @@ pub struct DispatchFile {
     pub poison_failures: Option<usize>,
     /// How long a stop waits for the jobs in flight (s).
     pub drain_timeout_secs: Option<u64>,
+    /// A lease held this long is taken back as a failed attempt (s; default derived).
+    pub job_timeout_secs: Option<u64>,
 }
 
 impl DispatchFile {
@@ -106,6 +108,7 @@ impl DispatchFile {
         args.poison_workers = args.poison_workers.or(self.poison_workers);
         args.poison_failures = args.poison_failures.or(self.poison_failures);
         args.drain_timeout_secs = args.drain_timeout_secs.or(self.drain_timeout_secs);
+        args.job_timeout_secs = args.job_timeout_secs.or(self.job_timeout_secs);
     }
 }
 
@@ -170,6 +173,7 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
                 workers: a.poison_workers.unwrap_or(defaults.poison.workers),
                 failures: a.poison_failures.unwrap_or(defaults.poison.failures),
             },
+            job_timeout: a.job_timeout_secs.map(Duration::from_secs),
         };
         dispatch.validate().map_err(ExecutionError::Setting)?;
         let drain = a.drain_timeout_secs.unwrap_or(60);

@@ -6,6 +6,7 @@
 //! |---|---|---|
 //! | `coevo_jobs{state}` | gauge | jobs of the current batch queued, running, done, failed |
 //! | `coevo_workers`, `coevo_worker_slots` | gauge | connected remote workers and their slots |
+//! | `coevo_oldest_lease_seconds` | gauge | age of the oldest lease (a hung job grows it up to the job deadline) |
 //! | `coevo_individuals_total{outcome}` | counter | individuals stored (`ok` or `failed`) |
 //! | `coevo_evaluations_total` | counter | simulations run (`rate()` gives evaluations/s) |
 //! | `coevo_simulated_seconds_total` | counter | simulated seconds (`rate()`: sim s/s) |
@@ -63,6 +64,11 @@ fn describe() {
         "coevo_worker_slots",
         "Evaluation slots of the connected workers."
     );
+    describe_gauge!(
+        "coevo_oldest_lease_seconds",
+        Unit::Seconds,
+        "Age of the oldest lease."
+    );
     describe_counter!("coevo_individuals_total", "Individuals stored.");
     describe_counter!("coevo_evaluations_total", "Simulations run.");
     describe_counter!(
@@ -103,6 +109,7 @@ pub async fn follow(dispatch: Arc<Dispatch>) {
             gauge!("coevo_jobs", "state" => state).set(n as f64);
         }
         gauge!("coevo_workers").set(s.workers.len() as f64);
+        gauge!("coevo_oldest_lease_seconds").set(s.oldest_lease.as_secs_f64());
         gauge!("coevo_worker_slots").set(s.workers.iter().map(|w| f64::from(w.slots)).sum::<f64>());
         counter!("coevo_lease_expiries_total").absolute(s.lost_leases.0);
         counter!("coevo_leases_requeued_total").absolute(s.lost_leases.1);

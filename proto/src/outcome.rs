@@ -36,6 +36,8 @@ pub enum FailureKind {
     Panic,
     /// The coordinator could not accept the worker's result (it failed validation).
     InvalidResult,
+    /// No result within the job deadline: the lease was taken back (a hang is a failure).
+    Timeout,
 }
 
 coevo_common::named_enum!(FailureKind, "failure kind", {
@@ -43,6 +45,7 @@ coevo_common::named_enum!(FailureKind, "failure kind", {
     Evaluation => "evaluation",
     Panic => "panic",
     InvalidResult => "invalid_result",
+    Timeout => "timeout",
 });
 
 /// A failed job, or one failed attempt at it.

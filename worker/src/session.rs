@@ -87,6 +87,8 @@ pub struct Session {
     generation: std::sync::atomic::AtomicU64,
     /// The jobs this worker holds (running, or with a result not yet delivered).
     pub running: Mutex<BTreeSet<u64>>,
+    /// Jobs the coordinator took back at the job deadline: their slots stop waiting for them.
+    dropped: watch::Sender<BTreeSet<u64>>,
     fatal: watch::Sender<Option<WorkerError>>,
     drain: watch::Sender<bool>,
     complete: watch::Sender<bool>,
@@ -109,6 +111,7 @@ impl Session {
             current: tokio::sync::Mutex::new(None),
             generation: std::sync::atomic::AtomicU64::new(0),
             running: Mutex::new(BTreeSet::new()),
+            dropped: watch::channel(BTreeSet::new()).0,
             fatal: watch::channel(None).0,
             drain: watch::channel(false).0,
             complete: watch::channel(false).0,
@@ -172,6 +175,41 @@ impl Session {
                 std::future::pending::<()>().await;
             }
         }
+    }
+
+    /// The coordinator took `jobs` back at the job deadline: those still held are dropped
+    /// (no longer listed, their results never reported) and their slots freed; a hung
+    /// evaluation's thread is abandoned to finish, or not, on its own.
+    pub fn drop_jobs(&self, jobs: &[u64]) {
+        let mut held = self.running.lock().unwrap_or_else(|p| p.into_inner());
+        for id in jobs {
+            if held.remove(id) {
+                tracing::warn!(
+                    job = id,
+                    "the coordinator took this job back at its deadline (no result in time): dropping it"
+                );
+                self.dropped.send_modify(|d| {
+                    d.insert(*id);
+                });
+            }
+        }
+    }
+
+    /// A new lease of job `id` starts: an earlier drop of it (which came while its result
+    /// was being delivered) no longer applies.
+    pub fn undrop(&self, id: u64) {
+        self.dropped.send_if_modified(|d| d.remove(&id));
+    }
+
+    /// Resolves once job `id` is dropped ([`Session::drop_jobs`]), and forgets that it was.
+    pub async fn dropped(&self, id: u64) {
+        let mut rx = self.dropped.subscribe();
+        if rx.wait_for(|d| d.contains(&id)).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+        self.dropped.send_modify(|d| {
+            d.remove(&id);
+        });
     }
 
     /// The jobs held now.
@@ -371,7 +409,9 @@ impl Session {
                     if let Some(since) = failing_since.take() {
                         tracing::warn!(coordinator = %self.url(), after_s = since.elapsed().as_secs(), "reached the coordinator again");
                     }
-                    if answer.into_inner().study_complete && self.study_complete() {
+                    let answer = answer.into_inner();
+                    self.drop_jobs(&answer.drop_jobs);
+                    if answer.study_complete && self.study_complete() {
                         return;
                     }
                 }

@@ -183,7 +183,13 @@ async fn run_job(
     slot: usize,
 ) -> Delivery {
     let id = leased.job_id;
-    let (outcome, cpu_seconds) = evaluate_leased(&leased, spare).await;
+    session.undrop(id);
+    let (outcome, cpu_seconds) = tokio::select! {
+        done = evaluate_leased(&leased, spare) => done,
+        // Taken back at the job deadline: nobody wants the result; the slot takes new work
+        // (`drop_jobs` already stopped listing the job).
+        () = session.dropped(id) => return Delivery::Declined("dropped at the job deadline".into()),
+    };
     let request = ReportResultRequest {
         worker_id: String::new(),
         job_id: id,

@@ -38,6 +38,10 @@ pub struct DispatchConfig {
     pub lease_timeout: Duration,
     /// When a job that keeps failing is given up.
     pub poison: PoisonRule,
+    /// A lease held longer than this is taken back and counts as a failed attempt (None:
+    /// derived, [`queue::JobQueue::deadline`]: 20 times the slowest result so far, at least
+    /// 10 minutes).
+    pub job_timeout: Option<Duration>,
 }
 
 impl Default for DispatchConfig {
@@ -49,6 +53,7 @@ impl Default for DispatchConfig {
                 workers: 2,
                 failures: 3,
             },
+            job_timeout: None,
         }
     }
 }
@@ -73,6 +78,14 @@ impl DispatchConfig {
             return Err(format!(
                 "poison_workers = {} must be in 1..=100",
                 self.poison.workers
+            ));
+        }
+        if let Some(t) = self.job_timeout
+            && !(1..=30 * 86_400).contains(&t.as_secs())
+        {
+            return Err(format!(
+                "job_timeout_secs = {} must be in 1..=2592000",
+                t.as_secs()
             ));
         }
         if !(1..=1000).contains(&self.poison.failures) {
@@ -162,6 +175,8 @@ pub struct DispatchStatus {
     pub mismatches: u64,
     /// Stalls of the coordinator survived.
     pub stalls: u64,
+    /// The age of the oldest lease.
+    pub oldest_lease: Duration,
 }
 
 struct Inner {
@@ -414,13 +429,14 @@ impl Dispatch {
     }
 
     /// A heartbeat: `running` are the jobs the worker holds; their leases are renewed, and
-    /// its other leases older than one heartbeat interval go back to the queue.
+    /// its other leases older than one heartbeat interval go back to the queue. Returns the
+    /// jobs it must drop (their lease was taken back at the job deadline).
     pub fn heartbeat(
         &self,
         worker: &str,
         draining: bool,
         running: &[JobId],
-    ) -> Result<(), DispatchError> {
+    ) -> Result<Vec<JobId>, DispatchError> {
         let now = Instant::now();
         let mut g = self.lock();
         let w = g
@@ -437,13 +453,14 @@ impl Dispatch {
             // fetch answer and the heartbeat can cross, and be delayed on the way).
             (2 * self.config.heartbeat_interval).max(self.config.lease_timeout / 2),
         );
+        let drop_jobs = g.queue.to_drop(worker, running);
         if !missing.is_empty() {
             let who = g.registry.describe(worker);
             drop(g);
             tracing::warn!(worker = %who, jobs = ?missing, "jobs leased to this worker are missing from its heartbeat (a lost fetch answer?): queued again");
             self.wake();
         }
-        Ok(())
+        Ok(drop_jobs)
     }
 
     /// Whether `worker` holds lease `attempt` of `job`.
@@ -475,7 +492,7 @@ impl Dispatch {
         g.registry.touch(worker, Instant::now());
         let outcome = g
             .queue
-            .complete(worker, job, digest, evaluated)
+            .complete(worker, job, digest, evaluated, Instant::now())
             .ok_or(DispatchError::UnknownJob(job))?;
         Ok(match outcome {
             ResultOutcome::Accepted {
@@ -580,7 +597,7 @@ impl Dispatch {
         if lag > self.config.stall_threshold() {
             g.stalls += 1;
             g.registry.grace(now);
-            g.queue.extend_all(now + timeout);
+            g.queue.extend_all(now + timeout, lag);
             drop(g);
             tracing::warn!(
                 stalled_ms = lag.as_millis() as u64,
@@ -597,11 +614,38 @@ impl Dispatch {
             tracing::warn!(worker = %who, jobs = back.len(), "worker lost (silent past the lease timeout): its jobs go back to the queue");
         }
         let expired = g.queue.expire(now);
+        let deadline = g.queue.deadline(self.config.job_timeout);
+        let active = Self::active(&g.registry);
+        let active: Vec<&str> = active.iter().map(String::as_str).collect();
+        let overdue = g.queue.overdue(now, deadline, self.config.poison, &active);
+        let mut said = Vec::new();
+        for (job, worker, outcome) in &overdue {
+            let who = g.registry.describe(worker);
+            if let FailureOutcome::Poisoned { index, failure } = outcome {
+                if let Some(tx) = &g.results {
+                    let _ = tx.send((*index, Err(failure.clone())));
+                }
+                said.push((*job, who, Some(failure.to_string())));
+            } else {
+                crate::telemetry::retried();
+                said.push((*job, who, None));
+            }
+        }
         drop(g);
         if !expired.is_empty() {
             tracing::warn!(jobs = ?expired, "leases expired without renewal: queued again");
         }
-        if !dead.is_empty() || !expired.is_empty() {
+        for (job, worker, poison) in said {
+            match poison {
+                None => {
+                    tracing::warn!(job, worker = %worker, deadline_secs = deadline.as_secs(), "no result within the job deadline: the lease is taken back, counted as a failed attempt, and the worker is told to drop the job")
+                }
+                Some(error) => {
+                    tracing::error!(job, worker = %worker, error = %error, "no result within the job deadline, and the job is poison: given up, stored as failed")
+                }
+            }
+        }
+        if !dead.is_empty() || !expired.is_empty() || !overdue.is_empty() {
             self.wake();
         }
         dead.len()
@@ -621,6 +665,7 @@ impl Dispatch {
             lost_leases: g.queue.lost_leases(),
             mismatches: g.mismatches,
             stalls: g.stalls,
+            oldest_lease: g.queue.oldest_lease(Instant::now()),
         }
     }
 }

@@ -232,6 +232,10 @@ pub struct JobQueue {
     held: HashMap<WorkerId, BTreeSet<JobId>>,
     lease_expiries: u64,
     requeues: u64,
+    /// Jobs whose lease was taken back at the deadline, by the worker that still runs them.
+    dropped: HashMap<WorkerId, BTreeSet<JobId>>,
+    /// The longest time from lease to accepted result so far.
+    slowest: Duration,
 }
 
 /// Results of this many earlier jobs are remembered for duplicate comparison.
@@ -450,17 +454,22 @@ impl JobQueue {
             .map_or_else(Vec::new, |set| set.iter().copied().collect())
     }
 
-    /// Moves every lease's expiry to at least `until` (after the coordinator itself stalled,
-    /// nobody could renew).
-    pub fn extend_all(&mut self, until: Instant) {
+    /// Moves every lease's expiry to at least `until`, and its start `stalled` later (after
+    /// the coordinator itself stalled for `stalled`, nobody could renew, and the pause does
+    /// not count toward a job's deadline).
+    pub fn extend_all(&mut self, until: Instant, stalled: Duration) {
         for e in self.entries.values_mut() {
-            if let JobState::Running { expires, .. } = &mut e.state {
+            if let JobState::Running {
+                expires, leased_at, ..
+            } = &mut e.state
+            {
                 *expires = (*expires).max(until);
+                *leased_at += stalled;
             }
         }
     }
 
-    /// A valid result for `id` from `worker`, with the digest of its wire form. `None`: the
+    /// A valid result for `id` from `worker`, with the digest of its wire form, at `now`. `None`: the
     /// job is unknown (neither in this batch nor remembered from an earlier one).
     pub fn complete(
         &mut self,
@@ -468,6 +477,7 @@ impl JobQueue {
         id: JobId,
         digest: u64,
         mut evaluated: Evaluated,
+        now: Instant,
     ) -> Option<ResultOutcome> {
         if let Some((first, d)) = self.earlier.get(&id) {
             return Some(ResultOutcome::Duplicate {
@@ -494,6 +504,9 @@ impl JobQueue {
                 // The Lamarckian write-back into the whole inherited brain (the worker had
                 // only its body's rows).
                 evaluated.result.restore_learned_brain(&e.queued.wire.brain);
+                if let JobState::Running { leased_at, .. } = &e.state {
+                    self.slowest = self.slowest.max(now.saturating_duration_since(*leased_at));
+                }
                 Self::unhold(&mut self.held, id, &e.state);
                 e.state = JobState::Done {
                     worker: worker.to_string(),
@@ -537,6 +550,14 @@ impl JobQueue {
             attempt,
             failure,
         });
+        Some(self.settle(id, rule, active))
+    }
+
+    /// After a failure was recorded for `id` (running): given up as poison, or queued again.
+    fn settle(&mut self, id: JobId, rule: PoisonRule, active: &[&str]) -> FailureOutcome {
+        let Some(e) = self.entries.get_mut(&id) else {
+            return FailureOutcome::Stale;
+        };
         let mut workers: Vec<&str> = e.failures.iter().map(|f| f.worker.as_str()).collect();
         workers.sort_unstable();
         workers.dedup();
@@ -558,17 +579,17 @@ impl JobQueue {
             if e.failures.len() == 1 {
                 // Failed once, with nobody left to try: the failure itself (what a run on one
                 // machine stores).
-                return Some(FailureOutcome::Poisoned {
+                return FailureOutcome::Poisoned {
                     index: e.queued.index,
                     failure: first.clone(),
-                });
+                };
             }
             let attempts: Vec<String> = e
                 .failures
                 .iter()
                 .map(|f| format!("attempt {} on {}: {}", f.attempt, f.worker, f.failure))
                 .collect();
-            Some(FailureOutcome::Poisoned {
+            FailureOutcome::Poisoned {
                 index: e.queued.index,
                 failure: JobFailure::new(
                     first.kind,
@@ -580,11 +601,96 @@ impl JobQueue {
                         attempts.join("; ")
                     ),
                 ),
-            })
+            }
         } else {
             self.requeue(id);
-            Some(FailureOutcome::Requeued)
+            FailureOutcome::Requeued
         }
+    }
+
+    /// Takes back every lease held longer than `deadline` at `now` (a hang is a failure):
+    /// each counts as a failed attempt of its holder, with the poison rule applied as to a
+    /// reported failure, and its holder is told to drop it ([`JobQueue::to_drop`]). Returns
+    /// each such job with its holder and what became of it.
+    pub fn overdue(
+        &mut self,
+        now: Instant,
+        deadline: Duration,
+        rule: PoisonRule,
+        active: &[&str],
+    ) -> Vec<(JobId, WorkerId, FailureOutcome)> {
+        let mut late: Vec<(JobId, WorkerId, u32)> = self
+            .entries
+            .iter()
+            .filter_map(|(id, e)| match &e.state {
+                JobState::Running {
+                    worker,
+                    attempt,
+                    leased_at,
+                    ..
+                } if now.saturating_duration_since(*leased_at) > deadline => {
+                    Some((*id, worker.clone(), *attempt))
+                }
+                _ => None,
+            })
+            .collect();
+        late.sort_unstable();
+        let mut out = Vec::new();
+        for (id, worker, attempt) in late {
+            let failure = JobFailure::new(
+                FailureKind::Timeout,
+                format!(
+                    "no result within the job deadline of {} s (a hung or far too slow evaluation)",
+                    deadline.as_secs()
+                ),
+            );
+            if let Some(e) = self.entries.get_mut(&id) {
+                e.failures.push(AttemptFailure {
+                    worker: worker.clone(),
+                    attempt,
+                    failure,
+                });
+            }
+            self.dropped.entry(worker.clone()).or_default().insert(id);
+            let outcome = self.settle(id, rule, active);
+            out.push((id, worker, outcome));
+        }
+        out
+    }
+
+    /// Of the jobs `worker` lists as running, those it must drop: their lease was taken back
+    /// at the job deadline. A job it no longer lists is forgotten.
+    pub fn to_drop(&mut self, worker: &str, running: &[JobId]) -> Vec<JobId> {
+        let Some(set) = self.dropped.get_mut(worker) else {
+            return Vec::new();
+        };
+        set.retain(|id| running.contains(id));
+        let out: Vec<JobId> = set.iter().copied().collect();
+        if set.is_empty() {
+            self.dropped.remove(worker);
+        }
+        out
+    }
+
+    /// The job deadline: `fixed` when given, else 20 times the slowest result accepted so
+    /// far (from lease to result), never under 10 minutes (docs/science.md has no say here:
+    /// this is the dispatch's own rule, README "What holds under faults").
+    pub fn deadline(&self, fixed: Option<Duration>) -> Duration {
+        fixed.unwrap_or_else(|| (20 * self.slowest).max(Duration::from_secs(600)))
+    }
+
+    /// The age of the oldest lease at `now` (zero when none).
+    pub fn oldest_lease(&self, now: Instant) -> Duration {
+        self.entries
+            .values()
+            .filter_map(|e| match &e.state {
+                JobState::Running { leased_at, .. } => {
+                    Some(now.saturating_duration_since(*leased_at))
+                }
+                _ => None,
+            })
+            .max()
+            .unwrap_or_default()
     }
 
     /// How many jobs are where.
@@ -662,7 +768,7 @@ mod tests {
         let l = q.lease_t("b", 1, t0, t0 + S);
         assert_eq!(l.len(), 1);
         let ev = evaluated(&q, 0);
-        match q.complete("b", 0, 1, ev) {
+        match q.complete("b", 0, 1, ev, Instant::now()) {
             Some(ResultOutcome::Accepted {
                 earlier_failures, ..
             }) => {
@@ -750,7 +856,7 @@ mod tests {
         // a's late result (its lease expired) is accepted: the science is deterministic.
         let ev = evaluated(&q, 0);
         assert!(matches!(
-            q.complete("a", 0, 7, ev.clone()),
+            q.complete("a", 0, 7, ev.clone(), Instant::now()),
             Some(ResultOutcome::Accepted { index: 0, .. })
         ));
         assert_eq!(
@@ -762,11 +868,11 @@ mod tests {
         );
         // b's copy: identical, or not (nondeterminism, naming the first worker).
         assert!(matches!(
-            q.complete("b", 0, 7, ev.clone()),
+            q.complete("b", 0, 7, ev.clone(), Instant::now()),
             Some(ResultOutcome::Duplicate { identical: true, ref first_worker }) if first_worker == "a"
         ));
         assert!(matches!(
-            q.complete("b", 0, 8, ev.clone()),
+            q.complete("b", 0, 8, ev.clone(), Instant::now()),
             Some(ResultOutcome::Duplicate {
                 identical: false,
                 ..
@@ -776,13 +882,16 @@ mod tests {
         q.submit(vec![job(5)]);
         assert!(q.knows(0));
         assert!(matches!(
-            q.complete("c", 0, 7, ev.clone()),
+            q.complete("c", 0, 7, ev.clone(), Instant::now()),
             Some(ResultOutcome::Duplicate {
                 identical: true,
                 ..
             })
         ));
-        assert!(q.complete("c", 99, 7, ev).is_none(), "an unknown job");
+        assert!(
+            q.complete("c", 99, 7, ev, Instant::now()).is_none(),
+            "an unknown job"
+        );
     }
 
     #[test]
@@ -836,7 +945,7 @@ mod tests {
         // A result arriving for a poison job changes nothing.
         let ev = evaluated(&q, 0);
         assert!(matches!(
-            q.complete("c", 0, 1, ev),
+            q.complete("c", 0, 1, ev, Instant::now()),
             Some(ResultOutcome::Duplicate { .. })
         ));
         assert_eq!(q.state(0), Some(&JobState::Failed));
@@ -880,9 +989,63 @@ mod tests {
         let t0 = Instant::now();
         let mut q = queue(2);
         q.lease_t("a", 2, t0, t0 + S);
-        q.extend_all(t0 + 10 * S);
+        q.extend_all(t0 + 10 * S, Duration::ZERO);
         assert!(q.expire(t0 + 5 * S).is_empty());
         assert_eq!(q.expire(t0 + 11 * S).len(), 2);
+    }
+
+    #[test]
+    fn a_lease_past_the_deadline_is_a_failure_its_holder_must_drop_and_three_are_poison() {
+        let t0 = Instant::now();
+        let mut q = queue(1);
+        let deadline = 60 * S;
+        for attempt in 1..=3u32 {
+            // Leased at t, renewed for ever by heartbeats: only the deadline ends it.
+            let t = t0 + (attempt - 1) * 2 * deadline;
+            // "a" alone: it gets the job back after failing it.
+            let l = q.lease("a", 1, t, t + 1000 * deadline, || vec!["a"]);
+            assert_eq!(l.len(), 1, "attempt {attempt}");
+            assert!(q.overdue(t + deadline, deadline, RULE, &["a"]).is_empty());
+            let late = q.overdue(t + deadline + S, deadline, RULE, &["a"]);
+            assert_eq!(late.len(), 1);
+            let (id, worker, outcome) = &late[0];
+            assert_eq!((*id, worker.as_str()), (0, "a"));
+            assert_eq!(
+                matches!(outcome, FailureOutcome::Poisoned { .. }),
+                attempt == 3,
+                "{outcome:?}"
+            );
+            assert_eq!(
+                q.failures(0).last().unwrap().failure.kind,
+                FailureKind::Timeout
+            );
+            // The holder, still listing it, is told to drop it; once it stops listing it,
+            // nothing more is said.
+            assert_eq!(q.to_drop("a", &[0]), vec![0]);
+            assert!(q.to_drop("b", &[0]).is_empty());
+            assert!(q.to_drop("a", &[]).is_empty());
+            assert!(q.to_drop("a", &[0]).is_empty());
+        }
+        assert_eq!(q.state(0), Some(&JobState::Failed));
+    }
+
+    #[test]
+    fn the_deadline_is_20_times_the_slowest_result_never_under_10_minutes_and_a_stall_does_not_count()
+     {
+        let t0 = Instant::now();
+        let mut q = queue(2);
+        assert_eq!(q.deadline(None), 600 * S);
+        assert_eq!(q.deadline(Some(5 * S)), 5 * S);
+        let l = q.lease_t("a", 1, t0, t0 + 1000 * S);
+        let ev = evaluated(&q, l[0].id);
+        q.complete("a", l[0].id, 1, ev, t0 + 40 * S).unwrap();
+        assert_eq!(q.deadline(None), 800 * S);
+        // The other job, leased at t0; the coordinator was paused for 700 s at t0 + 200 s.
+        q.lease_t("a", 1, t0, t0 + 1000 * S);
+        q.extend_all(t0 + 903 * S, 700 * S);
+        assert!(q.overdue(t0 + 950 * S, 800 * S, RULE, AB).is_empty());
+        assert_eq!(q.oldest_lease(t0 + 950 * S), 250 * S);
+        assert_eq!(q.overdue(t0 + 1501 * S, 800 * S, RULE, AB).len(), 1);
     }
 
     impl JobQueue {
@@ -943,7 +1106,7 @@ mod tests {
                 5 if !leased.is_empty() => {
                     let (h, l) = leased.swap_remove(next(leased.len() as u64) as usize);
                     let ev = evaluated(&q, l.id);
-                    q.complete(&h, l.id, step, ev);
+                    q.complete(&h, l.id, step, ev, Instant::now());
                 }
                 6 if !leased.is_empty() => {
                     let (h, l) = leased.swap_remove(next(leased.len() as u64) as usize);

@@ -224,10 +224,12 @@ impl CoordinatorService {
                 r.running_jobs.len()
             )));
         }
-        self.dispatch
+        let drop_jobs = self
+            .dispatch
             .heartbeat(&r.worker_id, draining, &r.running_jobs)?;
         Ok(Response::new(HeartbeatResponse {
             study_complete: self.dispatch.study_complete(),
+            drop_jobs,
         }))
     }
 

@@ -78,6 +78,7 @@ fn fast() -> DispatchConfig {
             workers: 2,
             failures: 3,
         },
+        job_timeout: None,
     }
 }
 

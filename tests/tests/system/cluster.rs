@@ -1,6 +1,9 @@
-//! What a long study on shared machines meets sooner or later, as real processes on loopback:
-//! a second coordinator started on a database in use.
+//! What a long study on shared machines meets sooner or later, as real processes on loopback
+//! (fake workers speak the protocol with a raw client): a second coordinator started on a
+//! database in use, a job that hangs on a live worker.
 
+use coevo_proto::v1::{FetchJobsRequest, HeartbeatRequest};
+use coevo_tests::raw_client::{client, register};
 use coevo_tests::*;
 use std::time::Duration;
 
@@ -85,4 +88,78 @@ fn a_second_coordinator_on_a_database_in_use_is_refused_and_changes_nothing() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// A job that hangs on a live worker (heartbeats listing it for ever, no result): its lease is
+/// taken back at the job deadline (`--job-timeout-secs 2`), counted as a failed attempt, the
+/// worker is told to drop it, another worker computes it, and the study ends with the local
+/// run's results.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("hang.sqlite");
+    let port = free_port();
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--job-timeout-secs", "2"]);
+    let mut hung = client(port, "s3cret").await;
+    let me = hung
+        .register(register("hangs", 1))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let job = loop {
+        let got = hung
+            .fetch_jobs(FetchJobsRequest {
+                worker_id: me.clone(),
+                free_slots: 1,
+                wait_ms: 5000,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        if let Some(j) = got.jobs.first() {
+            break j.job_id;
+        }
+    };
+    // The healthy worker does everything else, and the hung job once it is taken back.
+    let mut worker = start_worker(port, &token);
+    let mut told_to_drop = false;
+    let started = std::time::Instant::now();
+    while coordinator.try_wait().unwrap().is_none() {
+        assert!(
+            started.elapsed() < LONG,
+            "the study never ended: {}",
+            log_of(dir.path(), "coordinator")
+        );
+        // Heartbeats that list the job for ever: the lease is renewed, and only the deadline
+        // takes it back.
+        if let Ok(answer) = hung
+            .heartbeat(HeartbeatRequest {
+                worker_id: me.clone(),
+                state: 1,
+                running: 1,
+                running_jobs: vec![job],
+            })
+            .await
+        {
+            let answer = answer.into_inner();
+            told_to_drop |= answer.drop_jobs == vec![job];
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    assert!(coordinator.wait().unwrap().success());
+    assert!(
+        told_to_drop,
+        "the hung worker was never told to drop the job"
+    );
+    wait_exit(&mut worker, Duration::from_secs(30)).expect("the worker exits");
+    let log = log_of(dir.path(), "coordinator");
+    assert!(
+        log.contains("no result within the job deadline") && log.contains("hangs"),
+        "{log}"
+    );
+    assert_eq!(export(&db), reference);
 }

@@ -5,42 +5,15 @@
 //! the coordinator still serves correctly.
 
 use coevo_common::rng::{below, from_u64};
-use coevo_proto::v1::coordinator_client::CoordinatorClient;
 use coevo_proto::v1::*;
+use coevo_tests::raw_client::Client;
 use coevo_tests::*;
 use rand::Rng;
 use std::time::Duration;
 use tonic::Code;
-use tonic::transport::Channel;
-
-type Client = CoordinatorClient<tonic::service::interceptor::InterceptedService<Channel, Token>>;
-
-#[derive(Clone)]
-struct Token(&'static str);
-
-impl tonic::service::Interceptor for Token {
-    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
-        req.metadata_mut().insert(
-            "authorization",
-            format!("Bearer {}", self.0).parse().unwrap(),
-        );
-        Ok(req)
-    }
-}
 
 async fn client(port: u16) -> Client {
-    for _ in 0..200 {
-        if let Ok(ch) = Channel::from_shared(format!("http://127.0.0.1:{port}"))
-            .unwrap()
-            .connect()
-            .await
-        {
-            return CoordinatorClient::with_interceptor(ch, Token("s3cret"))
-                .max_encoding_message_size(64 * 1024 * 1024);
-        }
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
-    panic!("the coordinator does not answer");
+    raw_client::client(port, "s3cret").await
 }
 
 fn register(protocol: u32, science: u32) -> RegisterRequest {
