@@ -428,9 +428,11 @@ pub mod raw_client {
         panic!("the coordinator does not answer");
     }
 
-    /// A registration of this build's versions.
+    /// A registration of this build's versions, the process named by `name` alone (another
+    /// name: another worker process).
     pub fn register(name: &str, slots: u32) -> coevo_proto::v1::RegisterRequest {
         coevo_proto::v1::RegisterRequest {
+            instance: name.into(),
             worker_name: name.into(),
             slots,
             protocol_version: coevo_proto::PROTOCOL_VERSION,

@@ -344,6 +344,7 @@ pub mod fake_workers {
                     slots,
                     protocol_version: coevo_proto::PROTOCOL_VERSION,
                     science_version: coevo_common::SCIENCE_VERSION,
+                    instance: format!("fake-{w}"),
                 })
                 .await
             {

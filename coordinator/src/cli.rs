@@ -236,6 +236,16 @@ pub struct ExecutionArgs {
     /// ... or that failed this many times in all (default 3; `[dispatch] poison_failures`).
     #[arg(long)]
     pub poison_failures: Option<usize>,
+    /// ... or that was held by this many distinct workers that were lost while holding it (a
+    /// job that kills its worker; a worker that comes back takes its count back; default 3;
+    /// `[dispatch] poison_crashes`).
+    #[arg(long)]
+    pub poison_crashes: Option<usize>,
+    /// A job that failed on one remote worker alone, with nobody else to try it, waits this
+    /// long (seconds) for another worker before it may be given up (default 120, 0: no wait;
+    /// `[dispatch] poison_wait_secs`).
+    #[arg(long)]
+    pub poison_wait_secs: Option<u64>,
     /// The job deadline, in seconds: a lease held this long without a result is taken back
     /// (a hang is a failure: it counts toward the poison rule) and its worker told to drop it
     /// (default: 20 times the slowest result so far, never under 600; `[dispatch]

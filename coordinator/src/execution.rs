@@ -79,6 +79,10 @@ pub struct DispatchFile {
     pub poison_workers: Option<usize>,
     /// Failures in all before a job is poison.
     pub poison_failures: Option<usize>,
+    /// Workers lost while holding a job before it is poison.
+    pub poison_crashes: Option<usize>,
+    /// How long a job failed by one worker alone waits for another (s).
+    pub poison_wait_secs: Option<u64>,
     /// How long a stop waits for the jobs in flight (s).
     pub drain_timeout_secs: Option<u64>,
     /// A lease held this long is taken back as a failed attempt (s; default derived).
@@ -107,6 +111,8 @@ impl DispatchFile {
         args.lease_timeout_ms = args.lease_timeout_ms.or(self.lease_timeout_ms);
         args.poison_workers = args.poison_workers.or(self.poison_workers);
         args.poison_failures = args.poison_failures.or(self.poison_failures);
+        args.poison_crashes = args.poison_crashes.or(self.poison_crashes);
+        args.poison_wait_secs = args.poison_wait_secs.or(self.poison_wait_secs);
         args.drain_timeout_secs = args.drain_timeout_secs.or(self.drain_timeout_secs);
         args.job_timeout_secs = args.job_timeout_secs.or(self.job_timeout_secs);
     }
@@ -172,6 +178,10 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
             poison: PoisonRule {
                 workers: a.poison_workers.unwrap_or(defaults.poison.workers),
                 failures: a.poison_failures.unwrap_or(defaults.poison.failures),
+                crashes: a.poison_crashes.unwrap_or(defaults.poison.crashes),
+                wait: a
+                    .poison_wait_secs
+                    .map_or(defaults.poison.wait, Duration::from_secs),
             },
             job_timeout: a.job_timeout_secs.map(Duration::from_secs),
         };

@@ -38,6 +38,9 @@ pub enum FailureKind {
     InvalidResult,
     /// No result within the job deadline: the lease was taken back (a hang is a failure).
     Timeout,
+    /// The worker was lost (silent past the lease timeout) while it held the job: a job that
+    /// kills its worker (out of memory, a stack overflow, a crash in native code) looks so.
+    Crash,
 }
 
 coevo_common::named_enum!(FailureKind, "failure kind", {
@@ -46,6 +49,7 @@ coevo_common::named_enum!(FailureKind, "failure kind", {
     Panic => "panic",
     InvalidResult => "invalid_result",
     Timeout => "timeout",
+    Crash => "crash",
 });
 
 /// A failed job, or one failed attempt at it.

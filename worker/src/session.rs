@@ -89,6 +89,9 @@ pub struct Session {
     pub running: Mutex<BTreeSet<u64>>,
     /// Jobs the coordinator took back at the job deadline: their slots stop waiting for them.
     dropped: watch::Sender<BTreeSet<u64>>,
+    /// This process, as it names itself to the coordinator in every registration (name,
+    /// process id, start time): the same process registering again is the same worker.
+    instance: String,
     fatal: watch::Sender<Option<WorkerError>>,
     drain: watch::Sender<bool>,
     complete: watch::Sender<bool>,
@@ -104,6 +107,18 @@ impl Session {
         let url = config.coordinator.clone();
         let endpoint = endpoint_for(&url, config.tls_ca.as_deref())?;
         let token = Token::new(config.token.as_deref())?;
+        // (The name cut to 200 bytes: the coordinator takes at most 256.)
+        let mut name = config.name.clone();
+        while name.len() > 200 {
+            name.pop();
+        }
+        let instance = format!(
+            "{name}/{}/{}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos())
+        );
         Ok(Session {
             config,
             endpoint: Mutex::new((url, endpoint)),
@@ -112,6 +127,7 @@ impl Session {
             generation: std::sync::atomic::AtomicU64::new(0),
             running: Mutex::new(BTreeSet::new()),
             dropped: watch::channel(BTreeSet::new()).0,
+            instance,
             fatal: watch::channel(None).0,
             drain: watch::channel(false).0,
             complete: watch::channel(false).0,
@@ -359,6 +375,7 @@ impl Session {
                 slots: self.config.threads as u32,
                 protocol_version: PROTOCOL_VERSION,
                 science_version: coevo_common::SCIENCE_VERSION,
+                instance: self.instance.clone(),
             })
             .await
             .map_err(|s| match fatal(&s) {

@@ -52,6 +52,8 @@ impl Default for DispatchConfig {
             poison: PoisonRule {
                 workers: 2,
                 failures: 3,
+                crashes: 3,
+                wait: Duration::from_secs(120),
             },
             job_timeout: None,
         }
@@ -86,6 +88,18 @@ impl DispatchConfig {
             return Err(format!(
                 "job_timeout_secs = {} must be in 1..=2592000",
                 t.as_secs()
+            ));
+        }
+        if !(1..=100).contains(&self.poison.crashes) {
+            return Err(format!(
+                "poison_crashes = {} must be in 1..=100",
+                self.poison.crashes
+            ));
+        }
+        if self.poison.wait > Duration::from_secs(86_400) {
+            return Err(format!(
+                "poison_wait_secs = {} must be at most 86400",
+                self.poison.wait.as_secs()
             ));
         }
         if !(1..=1000).contains(&self.poison.failures) {
@@ -334,11 +348,13 @@ impl Dispatch {
         self.wake();
     }
 
-    /// Registers a worker under a new id; checks the versions.
+    /// Registers a worker (a process that registered before, named by `instance`, gets its
+    /// id back and the crashes counted against it are taken back); checks the versions.
     pub fn register(
         &self,
         name: &str,
         slots: u32,
+        instance: &str,
         versions: (u32, u32),
     ) -> Result<WorkerId, DispatchError> {
         let (protocol, science) = versions;
@@ -350,9 +366,15 @@ impl Dispatch {
                 science: coevo_common::SCIENCE_VERSION,
             });
         }
-        let r = self.lock().registry.register(name, slots, Instant::now());
+        let mut g = self.lock();
+        let (id, again) = g.registry.register(name, slots, instance, Instant::now());
+        let forgiven = if again { g.queue.forgive(&id) } else { 0 };
+        drop(g);
+        if forgiven > 0 {
+            tracing::warn!(worker = %id, jobs = forgiven, "a worker thought lost is back (the same process): it did not crash, and the crashes counted against it are taken back");
+        }
         self.wake();
-        Ok(r)
+        Ok(id)
     }
 
     /// Leases up to `n` jobs to `worker` (none while the worker or the coordinator drains).
@@ -553,7 +575,15 @@ impl Dispatch {
         let active: Vec<&str> = active.iter().map(String::as_str).collect();
         let outcome = g
             .queue
-            .fail(worker, job, attempt, failure, self.config.poison, &active)
+            .fail(
+                worker,
+                job,
+                attempt,
+                failure,
+                self.config.poison,
+                &active,
+                Instant::now(),
+            )
             .ok_or(DispatchError::UnknownJob(job))?;
         Ok(match outcome {
             FailureOutcome::Requeued => {
@@ -610,8 +640,18 @@ impl Dispatch {
         for id in &dead {
             let who = g.registry.describe(id);
             g.registry.remove(id);
-            let back = g.queue.release(id);
-            tracing::warn!(worker = %who, jobs = back.len(), "worker lost (silent past the lease timeout): its jobs go back to the queue");
+            let active = Self::active(&g.registry);
+            let active: Vec<&str> = active.iter().map(String::as_str).collect();
+            let back = g.queue.lost(id, self.config.poison, &active, now);
+            tracing::warn!(worker = %who, jobs = back.len(), "worker lost (silent past the lease timeout): its jobs go back to the queue, each counted as a crash of that worker (taken back if it returns)");
+            for (job, outcome) in back {
+                if let FailureOutcome::Poisoned { index, failure } = outcome {
+                    tracing::error!(job, error = %failure, "a job that every worker holding it lost: poison, stored as failed");
+                    if let Some(tx) = &g.results {
+                        let _ = tx.send((index, Err(failure)));
+                    }
+                }
+            }
         }
         let expired = g.queue.expire(now);
         let deadline = g.queue.deadline(self.config.job_timeout);

@@ -96,6 +96,14 @@ pub struct PoisonRule {
     pub workers: usize,
     /// So do this many failures in all (a cluster of one worker).
     pub failures: usize,
+    /// So does losing this many distinct workers while they held it ([`FailureKind::Crash`]:
+    /// counted apart from the failures above; a worker that comes back, a partition healed,
+    /// takes its crashes back).
+    pub crashes: usize,
+    /// Evidence: a job that failed on one remote worker alone, with nobody else to try it, is
+    /// not given up before this long has passed for another worker to join (a broken worker
+    /// alone must not decide the job's fate at once).
+    pub wait: Duration,
 }
 
 /// Where a job is.
@@ -152,6 +160,9 @@ struct Entry {
     state: JobState,
     leases: u32,
     failures: Vec<AttemptFailure>,
+    /// Set when the job, failed by one worker alone, waits for another (see
+    /// [`PoisonRule::wait`]); until then its failer does not get it back.
+    parked_until: Option<Instant>,
 }
 
 /// A lease handed to a worker.
@@ -269,6 +280,7 @@ impl JobQueue {
                     state: JobState::Queued,
                     leases: 0,
                     failures: Vec::new(),
+                    parked_until: None,
                 },
             );
         }
@@ -296,7 +308,8 @@ impl JobQueue {
 
     /// Leases up to `n` queued jobs to `worker`, valid until `expires`. A job that already
     /// failed on this worker is left for the `active` workers that have not failed it; only
-    /// when there is none may this worker try it again. `active` is called at most once, and
+    /// when there is none, and the job no longer waits for one ([`PoisonRule::wait`]), may
+    /// this worker try it again. `active` is called at most once, and
     /// only when such a job comes up, so the common fetch builds no worker list.
     pub fn lease<A, S>(
         &mut self,
@@ -329,11 +342,13 @@ impl JobQueue {
             {
                 listed = list();
             }
-            if e.failures.iter().any(|f| f.worker == worker)
-                && listed
+            let failed_here = e.failures.iter().any(|f| f.worker == worker);
+            if failed_here
+                && (listed
                     .iter()
                     .map(AsRef::as_ref)
                     .any(|a: &str| a != worker && !e.failures.iter().any(|f| f.worker == a))
+                    || e.parked_until.is_some_and(|until| now < until))
             {
                 skipped.push(id);
                 continue;
@@ -525,6 +540,9 @@ impl JobQueue {
     /// `active` are the workers that could take the job now: once it failed on all of them
     /// there is nobody left to try and it is poison too (the science is deterministic, so the
     /// same worker would fail it again). `None`: the job is unknown.
+    // The lease (worker, job, attempt), the failure, and what it is judged by (the rule, who
+    // could take the job, the time): grouping them would only name a tuple.
+    #[allow(clippy::too_many_arguments)]
     pub fn fail(
         &mut self,
         worker: &str,
@@ -533,6 +551,7 @@ impl JobQueue {
         failure: JobFailure,
         rule: PoisonRule,
         active: &[&str],
+        now: Instant,
     ) -> Option<FailureOutcome> {
         if self.earlier.contains_key(&id) {
             return Some(FailureOutcome::Stale);
@@ -550,62 +569,160 @@ impl JobQueue {
             attempt,
             failure,
         });
-        Some(self.settle(id, rule, active))
+        Some(self.settle(id, rule, active, now))
     }
 
-    /// After a failure was recorded for `id` (running): given up as poison, or queued again.
-    fn settle(&mut self, id: JobId, rule: PoisonRule, active: &[&str]) -> FailureOutcome {
+    /// After a failure was recorded for `id` (running) at `now`: given up as poison, or
+    /// queued again.
+    fn settle(
+        &mut self,
+        id: JobId,
+        rule: PoisonRule,
+        active: &[&str],
+        now: Instant,
+    ) -> FailureOutcome {
         let Some(e) = self.entries.get_mut(&id) else {
             return FailureOutcome::Stale;
         };
-        let mut workers: Vec<&str> = e.failures.iter().map(|f| f.worker.as_str()).collect();
-        workers.sort_unstable();
-        workers.dedup();
+        let distinct = |crash: bool| {
+            let mut w: Vec<&str> = e
+                .failures
+                .iter()
+                .filter(|f| (f.failure.kind == FailureKind::Crash) == crash)
+                .map(|f| f.worker.as_str())
+                .collect();
+            w.sort_unstable();
+            w.dedup();
+            w
+        };
+        // Workers lost while they held the job: poison once `rule.crashes` distinct ones were.
+        let crashed = distinct(true);
+        let reported: Vec<&AttemptFailure> = e
+            .failures
+            .iter()
+            .filter(|f| f.failure.kind != FailureKind::Crash)
+            .collect();
+        let workers = distinct(false);
         // While an active worker that has not failed the job exists, it gets the job next.
         // Once none does: a deterministic refusal would only repeat, so the job is given up;
         // a panic or an invalid result may not repeat, so the same workers retry it up to the
-        // failure limit.
+        // failure limit. But one remote worker alone is no evidence (it may be the broken
+        // one): the job first waits `rule.wait` for another worker to join.
         let nobody_left = active.iter().all(|w| workers.contains(w));
         let deterministic = matches!(
-            e.failures.last().map(|f| f.failure.kind),
+            reported.last().map(|f| f.failure.kind),
             Some(FailureKind::Evaluation | FailureKind::InvalidJob)
         );
-        if workers.len() >= rule.workers
-            || (nobody_left && (deterministic || e.failures.len() >= rule.failures))
+        let by_failures = !reported.is_empty()
+            && (workers.len() >= rule.workers
+                || (nobody_left && (deterministic || reported.len() >= rule.failures)));
+        let alone = workers.len() < rule.workers
+            && workers.len() == 1
+            && workers[0] != super::registry::LOCAL_WORKER;
+        if by_failures
+            && alone
+            && !rule.wait.is_zero()
+            && e.parked_until.is_none()
+            && crashed.len() < rule.crashes
         {
-            Self::unhold(&mut self.held, id, &e.state);
-            e.state = JobState::Failed;
-            let first = &e.failures[0].failure;
-            if e.failures.len() == 1 {
-                // Failed once, with nobody left to try: the failure itself (what a run on one
-                // machine stores).
-                return FailureOutcome::Poisoned {
-                    index: e.queued.index,
-                    failure: first.clone(),
-                };
-            }
-            let attempts: Vec<String> = e
-                .failures
-                .iter()
-                .map(|f| format!("attempt {} on {}: {}", f.attempt, f.worker, f.failure))
-                .collect();
-            FailureOutcome::Poisoned {
-                index: e.queued.index,
-                failure: JobFailure::new(
-                    first.kind,
-                    format!(
-                        "{} (poison: failed {} time(s) on {} worker(s): {})",
-                        first.message,
-                        e.failures.len(),
-                        workers.len(),
-                        attempts.join("; ")
-                    ),
-                ),
-            }
-        } else {
+            e.parked_until = Some(now + rule.wait);
             self.requeue(id);
-            FailureOutcome::Requeued
+            return FailureOutcome::Requeued;
         }
+        if !(by_failures || crashed.len() >= rule.crashes) {
+            self.requeue(id);
+            return FailureOutcome::Requeued;
+        }
+        Self::unhold(&mut self.held, id, &e.state);
+        e.state = JobState::Failed;
+        let first = &e.failures[0].failure;
+        if e.failures.len() == 1 {
+            // Failed once, with nobody left to try: the failure itself (what a run on one
+            // machine stores).
+            return FailureOutcome::Poisoned {
+                index: e.queued.index,
+                failure: first.clone(),
+            };
+        }
+        let attempts: Vec<String> = e
+            .failures
+            .iter()
+            .map(|f| format!("attempt {} on {}: {}", f.attempt, f.worker, f.failure))
+            .collect();
+        let (kind, what) = if crashed.len() >= rule.crashes {
+            (
+                FailureKind::Crash,
+                format!(
+                    "every worker that held it was lost ({} of them: the job may crash its worker, by running out of memory, overflowing its stack or a fault in native code)",
+                    crashed.len()
+                ),
+            )
+        } else {
+            (first.kind, first.message.clone())
+        };
+        FailureOutcome::Poisoned {
+            index: e.queued.index,
+            failure: JobFailure::new(
+                kind,
+                format!(
+                    "{what} (poison: failed {} time(s) on {} worker(s): {})",
+                    e.failures.len(),
+                    workers.len().max(crashed.len()),
+                    attempts.join("; ")
+                ),
+            ),
+        }
+    }
+
+    /// Worker `worker` was lost (silent past the lease timeout) at `now`: each lease it held
+    /// counts as a [`FailureKind::Crash`] of that worker (a job that kills its worker is
+    /// given up after [`PoisonRule::crashes`] of them) and is queued again. Returns the jobs
+    /// with what became of each.
+    pub fn lost(
+        &mut self,
+        worker: &str,
+        rule: PoisonRule,
+        active: &[&str],
+        now: Instant,
+    ) -> Vec<(JobId, FailureOutcome)> {
+        let held = self.held_by(worker);
+        let mut out = Vec::new();
+        for id in held {
+            let Some(e) = self.entries.get_mut(&id) else {
+                continue;
+            };
+            let JobState::Running { attempt, .. } = e.state else {
+                continue;
+            };
+            e.failures.push(AttemptFailure {
+                worker: worker.to_string(),
+                attempt,
+                failure: JobFailure::new(
+                    FailureKind::Crash,
+                    "the worker was lost (silent past the lease timeout) while it held the job",
+                ),
+            });
+            self.lease_expiries += 1;
+            out.push((id, self.settle(id, rule, active, now)));
+        }
+        out
+    }
+
+    /// Worker `worker` is back (the same process registered again: a partition healed, not
+    /// a crash): the crashes counted against it on unfinished jobs are taken back. Returns
+    /// how many.
+    pub fn forgive(&mut self, worker: &str) -> usize {
+        let mut n = 0;
+        for e in self.entries.values_mut() {
+            if matches!(e.state, JobState::Done { .. } | JobState::Failed) {
+                continue;
+            }
+            let before = e.failures.len();
+            e.failures
+                .retain(|f| !(f.worker == worker && f.failure.kind == FailureKind::Crash));
+            n += before - e.failures.len();
+        }
+        n
     }
 
     /// Takes back every lease held longer than `deadline` at `now` (a hang is a failure):
@@ -652,7 +769,7 @@ impl JobQueue {
                 });
             }
             self.dropped.entry(worker.clone()).or_default().insert(id);
-            let outcome = self.settle(id, rule, active);
+            let outcome = self.settle(id, rule, active, now);
             out.push((id, worker, outcome));
         }
         out
@@ -736,6 +853,8 @@ mod tests {
     const RULE: PoisonRule = PoisonRule {
         workers: 2,
         failures: 3,
+        crashes: 3,
+        wait: Duration::ZERO,
     };
     const S: Duration = Duration::from_secs(1);
     const AB: &[&str] = &["a", "b"];
@@ -755,7 +874,7 @@ mod tests {
         for _ in 0..5 {
             if let Some(l) = q.lease_t("a", 1, t0, t0 + S).pop() {
                 assert_eq!(
-                    q.fail("a", 0, l.attempt, f.clone(), RULE, AB),
+                    q.fail("a", 0, l.attempt, f.clone(), RULE, AB, Instant::now()),
                     Some(FailureOutcome::Requeued)
                 );
             }
@@ -903,17 +1022,17 @@ mod tests {
         assert_eq!(l[0].id, 0);
         // Not the holder, or an old attempt: ignored.
         assert_eq!(
-            q.fail("b", 0, 1, f("x"), RULE, AB),
+            q.fail("b", 0, 1, f("x"), RULE, AB, Instant::now()),
             Some(FailureOutcome::Stale)
         );
         assert_eq!(
-            q.fail("a", 0, 2, f("x"), RULE, AB),
+            q.fail("a", 0, 2, f("x"), RULE, AB, Instant::now()),
             Some(FailureOutcome::Stale)
         );
-        assert_eq!(q.fail("a", 9, 1, f("x"), RULE, AB), None);
+        assert_eq!(q.fail("a", 9, 1, f("x"), RULE, AB, Instant::now()), None);
         // The holder's failure counts and requeues; the job goes to another worker first.
         assert_eq!(
-            q.fail("a", 0, 1, f("bad body"), RULE, AB),
+            q.fail("a", 0, 1, f("bad body"), RULE, AB, Instant::now()),
             Some(FailureOutcome::Requeued)
         );
         let l = q.lease_t("a", 1, t0, t0 + S);
@@ -923,7 +1042,7 @@ mod tests {
         );
         let l = q.lease_t("b", 1, t0, t0 + S);
         assert_eq!((l[0].id, l[0].attempt), (0, 2));
-        match q.fail("b", 0, 2, f("bad body"), RULE, AB) {
+        match q.fail("b", 0, 2, f("bad body"), RULE, AB, Instant::now()) {
             Some(FailureOutcome::Poisoned { index, failure }) => {
                 assert_eq!(index, 0);
                 assert_eq!(failure.kind, FailureKind::Evaluation);
@@ -958,7 +1077,15 @@ mod tests {
         let mut q = queue(1);
         let l = q.lease("a", 1, t0, t0 + S, || vec!["a"]);
         let out = q
-            .fail("a", 0, l[0].attempt, refused.clone(), RULE, &["a"])
+            .fail(
+                "a",
+                0,
+                l[0].attempt,
+                refused.clone(),
+                RULE,
+                &["a"],
+                Instant::now(),
+            )
             .unwrap();
         // Failed once: the science's own error, as a run on one machine stores it.
         assert_eq!(
@@ -978,7 +1105,9 @@ mod tests {
                 (0, attempt),
                 "retried on the only worker"
             );
-            let out = q.fail("a", 0, attempt, f.clone(), RULE, &["a"]).unwrap();
+            let out = q
+                .fail("a", 0, attempt, f.clone(), RULE, &["a"], Instant::now())
+                .unwrap();
             assert_eq!(matches!(out, FailureOutcome::Poisoned { .. }), attempt == 3);
         }
         assert_eq!(q.failures(0).len(), 3);
@@ -1048,6 +1177,97 @@ mod tests {
         assert_eq!(q.overdue(t0 + 1501 * S, 800 * S, RULE, AB).len(), 1);
     }
 
+    #[test]
+    fn a_job_that_loses_three_workers_is_poison_and_a_worker_that_returns_takes_its_crash_back() {
+        let t0 = Instant::now();
+        let mut q = queue(1);
+        for (i, w) in ["a", "b"].into_iter().enumerate() {
+            assert_eq!(q.lease(w, 1, t0, t0 + S, Vec::<&str>::new).len(), 1, "{w}");
+            let lost = q.lost(w, RULE, &[], t0);
+            assert_eq!(lost, vec![(0, FailureOutcome::Requeued)], "{w}");
+            assert_eq!(q.failures(0).len(), i + 1);
+        }
+        assert_eq!(q.failures(0)[1].failure.kind, FailureKind::Crash);
+        // "b" was partitioned, not crashed: it registered again; its crash is taken back.
+        assert_eq!(q.forgive("b"), 1);
+        assert_eq!(q.failures(0).len(), 1);
+        for w in ["b", "c"] {
+            q.lease(w, 1, t0, t0 + S, Vec::<&str>::new);
+            let lost = q.lost(w, RULE, &[], t0);
+            match &lost[0].1 {
+                FailureOutcome::Requeued => assert_eq!(w, "b"),
+                FailureOutcome::Poisoned { failure, .. } => {
+                    assert_eq!(w, "c");
+                    assert_eq!(failure.kind, FailureKind::Crash);
+                    assert!(
+                        failure
+                            .message
+                            .contains("every worker that held it was lost (3 of them"),
+                        "{failure}"
+                    );
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(q.state(0), Some(&JobState::Failed));
+    }
+
+    #[test]
+    fn a_job_failed_by_one_remote_worker_alone_waits_for_another_before_it_is_given_up() {
+        let t0 = Instant::now();
+        let rule = PoisonRule {
+            wait: 120 * S,
+            ..RULE
+        };
+        let refused = JobFailure::new(FailureKind::InvalidJob, "cannot decode");
+        let mut q = queue(1);
+        let l = q.lease("a", 1, t0, t0 + S, || vec!["a"]);
+        // Alone, and a deterministic refusal: today's rule would give it up at once.
+        assert_eq!(
+            q.fail("a", 0, l[0].attempt, refused.clone(), rule, &["a"], t0),
+            Some(FailureOutcome::Requeued)
+        );
+        // It waits: not back to "a" before the wait is over ...
+        assert!(
+            q.lease("a", 1, t0 + 60 * S, t0 + 61 * S, || vec!["a"])
+                .is_empty()
+        );
+        // ... but another worker that joins meanwhile gets it, and it succeeds.
+        let l = q.lease("b", 1, t0 + 60 * S, t0 + 61 * S, || vec!["a", "b"]);
+        assert_eq!(l.len(), 1);
+        let ev = evaluated(&q, 0);
+        assert!(matches!(
+            q.complete("b", 0, 1, ev, t0 + 70 * S),
+            Some(ResultOutcome::Accepted { .. })
+        ));
+        // Nobody joins: after the wait the same worker tries again, and then it is given up.
+        let mut q = queue(1);
+        let l = q.lease("a", 1, t0, t0 + S, || vec!["a"]);
+        q.fail("a", 0, l[0].attempt, refused.clone(), rule, &["a"], t0);
+        let l = q.lease("a", 1, t0 + 121 * S, t0 + 122 * S, || vec!["a"]);
+        assert_eq!(l.len(), 1);
+        assert!(matches!(
+            q.fail(
+                "a",
+                0,
+                l[0].attempt,
+                refused.clone(),
+                rule,
+                &["a"],
+                t0 + 122 * S
+            ),
+            Some(FailureOutcome::Poisoned { .. })
+        ));
+        // The coordinator's own threads are this build's: no wait for them.
+        let mut q = queue(1);
+        let local = super::super::registry::LOCAL_WORKER;
+        let l = q.lease(local, 1, t0, t0 + S, || vec![local]);
+        assert!(matches!(
+            q.fail(local, 0, l[0].attempt, refused, rule, &[local], t0),
+            Some(FailureOutcome::Poisoned { .. })
+        ));
+    }
+
     impl JobQueue {
         /// The per-worker index equals what a scan of the batch finds.
         fn check_index(&self) {
@@ -1110,7 +1330,7 @@ mod tests {
                 }
                 6 if !leased.is_empty() => {
                     let (h, l) = leased.swap_remove(next(leased.len() as u64) as usize);
-                    q.fail(&h, l.id, l.attempt, f.clone(), RULE, AB);
+                    q.fail(&h, l.id, l.attempt, f.clone(), RULE, AB, Instant::now());
                 }
                 _ => {}
             }

@@ -43,6 +43,10 @@ pub struct WorkerRegistry {
     workers: BTreeMap<WorkerId, WorkerEntry>,
     prefix: u64,
     next: u64,
+    /// The id each worker process was given (by the instance it names itself by), so that a
+    /// process that registers again (it was thought lost, or the coordinator forgot it) is
+    /// the same worker: the poison rule counts processes, not registrations.
+    instances: std::collections::HashMap<String, WorkerId>,
 }
 
 impl WorkerRegistry {
@@ -53,13 +57,32 @@ impl WorkerRegistry {
             workers: BTreeMap::new(),
             prefix,
             next: 0,
+            instances: std::collections::HashMap::new(),
         }
     }
 
-    /// Registers a worker under a new id.
-    pub fn register(&mut self, name: &str, slots: u32, now: Instant) -> WorkerId {
-        self.next += 1;
-        let id = format!("w{}-{}", self.prefix, self.next);
+    /// Registers a worker: under a new id, or, for an `instance` registered before, under
+    /// the id it had (returned with `true`). An empty instance (a worker that does not name
+    /// one) always gets a new id.
+    pub fn register(
+        &mut self,
+        name: &str,
+        slots: u32,
+        instance: &str,
+        now: Instant,
+    ) -> (WorkerId, bool) {
+        let known = (!instance.is_empty())
+            .then(|| self.instances.get(instance).cloned())
+            .flatten();
+        let again = known.is_some();
+        let id = known.unwrap_or_else(|| {
+            self.next += 1;
+            format!("w{}-{}", self.prefix, self.next)
+        });
+        if !instance.is_empty() {
+            self.instances.insert(instance.to_string(), id.clone());
+        }
+        let completed = self.workers.get(&id).map_or(0, |w| w.completed);
         self.workers.insert(
             id.clone(),
             WorkerEntry {
@@ -67,10 +90,10 @@ impl WorkerRegistry {
                 slots,
                 last_seen: now,
                 draining: false,
-                completed: 0,
+                completed,
             },
         );
-        id
+        (id, again)
     }
 
     /// Registers the coordinator's own threads.
@@ -162,8 +185,8 @@ mod tests {
         let t0 = Instant::now();
         let mut r = WorkerRegistry::new(7);
         r.register_local(2, t0);
-        let a = r.register("alpha", 2, t0);
-        let b = r.register("beta", 1, t0);
+        let (a, _) = r.register("alpha", 2, "alpha/10/1", t0);
+        let (b, _) = r.register("beta", 1, "", t0);
         assert_eq!((a.as_str(), b.as_str()), ("w7-1", "w7-2"));
         r.touch(&b, t0 + 2 * S);
         // The local threads never go silent.
@@ -174,5 +197,13 @@ mod tests {
         assert_eq!(r.summaries().len(), 2);
         assert_eq!(r.describe(&a), "alpha (w7-1)");
         assert_eq!(r.describe("w9-9"), "w9-9");
+        // The same process registering again is the same worker; another process is not.
+        r.remove(&a);
+        assert_eq!(r.register("alpha", 2, "alpha/10/1", t0), (a.clone(), true));
+        assert_eq!(
+            r.register("alpha", 2, "alpha/11/2", t0),
+            ("w7-3".to_string(), false)
+        );
+        assert!(!r.register("beta", 1, "", t0).1);
     }
 }

@@ -79,9 +79,13 @@ impl CoordinatorService {
             )));
         }
         check_name("worker_name", &r.worker_name)?;
+        if !r.instance.is_empty() {
+            check_name("instance", &r.instance)?;
+        }
         let id = self.dispatch.register(
             &r.worker_name,
             r.slots,
+            &r.instance,
             (r.protocol_version, r.science_version),
         )?;
         tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");

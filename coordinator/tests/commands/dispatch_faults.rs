@@ -77,6 +77,8 @@ fn fast() -> DispatchConfig {
         poison: PoisonRule {
             workers: 2,
             failures: 3,
+            crashes: 3,
+            wait: Duration::ZERO,
         },
         job_timeout: None,
     }
@@ -103,7 +105,9 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
     let interval = dispatch.config().heartbeat_interval;
     let timeout = dispatch.config().lease_timeout;
     while !done.load(Ordering::SeqCst) {
-        let id = dispatch.register(&format!("fake-{seed}"), 2, V).unwrap();
+        let id = dispatch
+            .register(&format!("fake-{seed}"), 2, &format!("fake-{seed}"), V)
+            .unwrap();
         let mut held: Vec<Lease> = Vec::new();
         let mut forgotten: Vec<Lease> = Vec::new();
         let mut last_beat = Instant::now();
@@ -330,6 +334,7 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
                     slots: 1,
                     protocol_version: coevo_proto::PROTOCOL_VERSION,
                     science_version: coevo_common::SCIENCE_VERSION,
+                    instance: String::new(),
                 })
                 .await
                 .unwrap()

@@ -1,8 +1,11 @@
 //! What a long study on shared machines meets sooner or later, as real processes on loopback
 //! (fake workers speak the protocol with a raw client): a second coordinator started on a
-//! database in use, a job that hangs on a live worker.
+//! database in use, a job that hangs on a live worker, a job that kills every worker it is
+//! handed to, a broken worker alone.
 
-use coevo_proto::v1::{FetchJobsRequest, HeartbeatRequest};
+use coevo_proto::v1::{
+    Failure, FetchJobsRequest, HeartbeatRequest, ReportResultRequest, report_result_request,
+};
 use coevo_tests::raw_client::{client, register};
 use coevo_tests::*;
 use std::time::Duration;
@@ -162,4 +165,146 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
         "{log}"
     );
     assert_eq!(export(&db), reference);
+}
+
+/// Fetches one job as worker `name` (a new process): its id. The worker then says nothing more,
+/// as a worker killed by its job would.
+async fn fetch_one_and_die(port: u16, name: &str) -> u64 {
+    let mut c = client(port, "s3cret").await;
+    let me = c
+        .register(register(name, 1))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    loop {
+        let got = c
+            .fetch_jobs(FetchJobsRequest {
+                worker_id: me.clone(),
+                free_slots: 1,
+                wait_ms: 5000,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        if let Some(j) = got.jobs.first() {
+            return j.job_id;
+        }
+    }
+}
+
+/// A job that kills every worker it is handed to (out of memory, a stack overflow): each
+/// worker lost while holding it counts as a crash, and after 3 distinct workers the job is
+/// stored as failed with that reason; the study goes on and ends.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_that_kills_its_workers_is_given_up_after_three_and_the_study_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("crash.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let lost = |n: usize| {
+        wait_until(LONG, || {
+            log_of(dir.path(), "coordinator")
+                .matches("worker lost (silent past the lease timeout)")
+                .count()
+                >= n
+        })
+    };
+    // Lost work goes first: each new worker is handed the job the last one died with.
+    let job = fetch_one_and_die(port, "victim-1").await;
+    for n in 2..=3 {
+        assert!(lost(n - 1), "{}", log_of(dir.path(), "coordinator"));
+        assert_eq!(fetch_one_and_die(port, &format!("victim-{n}")).await, job);
+    }
+    assert!(lost(3));
+    let mut worker = start_worker(port, &token);
+    let status = wait_exit(&mut coordinator, LONG).expect("the study ends");
+    assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
+    wait_exit(&mut worker, Duration::from_secs(30)).expect("the worker exits");
+    let log = log_of(dir.path(), "coordinator");
+    assert_eq!(
+        log.matches("a job that every worker holding it lost: poison, stored as failed")
+            .count(),
+        1,
+        "{log}"
+    );
+    assert!(
+        log.contains("every worker that held it was lost (3 of them"),
+        "{log}"
+    );
+    // Every individual stored, one of them failed.
+    assert_eq!(export(&db).lines().count(), 13);
+}
+
+/// A broken worker alone (its build refuses every job as invalid) is no evidence against the
+/// jobs: they wait for another worker, which computes them when it joins, and the results are
+/// the local run's (nothing given up).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_broken_worker_alone_gives_up_nothing_once_a_healthy_worker_joins() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("broken.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let mut broken = client(port, "s3cret").await;
+    let me = broken
+        .register(register("broken", 2))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let mut refused = 0;
+    let mut healthy = None;
+    loop {
+        let got = broken
+            .fetch_jobs(FetchJobsRequest {
+                worker_id: me.clone(),
+                free_slots: 2,
+                wait_ms: 500,
+            })
+            .await;
+        let Ok(got) = got else { break };
+        let got = got.into_inner();
+        if got.study_complete {
+            break;
+        }
+        for j in got.jobs {
+            let _ = broken
+                .report_result(ReportResultRequest {
+                    worker_id: me.clone(),
+                    job_id: j.job_id,
+                    attempt: j.attempt,
+                    outcome: Some(report_result_request::Outcome::Failure(Failure {
+                        kind: "invalid_job".into(),
+                        message: "this build cannot decode jobs".into(),
+                    })),
+                    result_format: 1,
+                    cpu_seconds: 0.0,
+                })
+                .await;
+            refused += 1;
+        }
+        // Alone for a while (it refused several jobs), then a healthy worker joins.
+        if refused >= 4 && healthy.is_none() {
+            healthy = Some(start_worker(port, &token));
+        }
+        if coordinator.try_wait().unwrap().is_some() {
+            break;
+        }
+    }
+    let status = wait_exit(&mut coordinator, LONG).expect("the study ends");
+    assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
+    wait_exit(
+        &mut healthy.expect("a healthy worker joined"),
+        Duration::from_secs(30),
+    )
+    .expect("the worker exits");
+    assert_eq!(
+        export(&db),
+        reference,
+        "{}",
+        log_of(dir.path(), "coordinator")
+    );
 }

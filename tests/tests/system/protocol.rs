@@ -22,6 +22,7 @@ fn register(protocol: u32, science: u32) -> RegisterRequest {
         slots: 1,
         protocol_version: protocol,
         science_version: science,
+        instance: String::new(),
     }
 }
 
