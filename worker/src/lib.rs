@@ -62,6 +62,9 @@ pub struct WorkerConfig {
     /// coordinator restarted elsewhere is followed, and once the file is removed (the study
     /// is over) the worker ends as for a complete study.
     pub coordinator_file: Option<std::path::PathBuf>,
+    /// Once it has reached a coordinator, the worker exits ([`WorkerError::CoordinatorGone`])
+    /// when no call has reached it for this long (None: never; `--stay` keeps waiting).
+    pub coordinator_gone: Option<Duration>,
 }
 
 /// Why the worker stopped with an error.
@@ -81,6 +84,17 @@ pub enum WorkerError {
         "the coordinator at {0} serves TLS, but this worker dials plain http: use https:// in --coordinator and trust its certificate with --tls-ca CA.pem"
     )]
     TlsMismatch(String),
+    /// The coordinator it served has been unreachable for `--coordinator-gone-secs`: a
+    /// study that ended while this worker was cut off, or a coordinator that is gone.
+    #[error(
+        "the coordinator at {url} has been unreachable for {secs} s (--coordinator-gone-secs): leaving"
+    )]
+    CoordinatorGone {
+        /// Its address.
+        url: String,
+        /// How long.
+        secs: u64,
+    },
 }
 
 /// Runs the worker until the study is complete, `shutdown` resolves (then it drains) or a
@@ -109,6 +123,24 @@ pub async fn run(
         let session = session.clone();
         tokio::spawn(async move { session.heartbeat_loop().await })
     };
+    // Leave once the coordinator has been unreachable for too long (checked every second).
+    let watchdog = session.config().coordinator_gone.map(|gone| {
+        let session = session.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                let silent = session.since_contact();
+                if silent >= gone {
+                    session.set_fatal(&WorkerError::CoordinatorGone {
+                        url: session.url(),
+                        secs: silent.as_secs(),
+                    });
+                    return;
+                }
+            }
+        })
+    });
+    let _watchdog = AbortOnDrop(watchdog);
     let mut slots = tokio::task::JoinSet::new();
     slot::start(&session, threads, &mut slots);
     let all_slots = async {
@@ -186,6 +218,17 @@ pub async fn run(
     } else {
         Ended::Drained
     })
+}
+
+/// Aborts its task when dropped (the worker's watchdog ends with `run`).
+struct AbortOnDrop(Option<tokio::task::JoinHandle<()>>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        if let Some(t) = &self.0 {
+            t.abort();
+        }
+    }
 }
 
 /// How a worker that did not fail ended.

@@ -53,6 +53,11 @@ struct Args {
     /// coordinator that will be started again) instead of exiting 0.
     #[arg(long)]
     stay: bool,
+    /// Once it has reached a coordinator, exit with status 6 when no call has reached it for
+    /// this many seconds (a study that ended while this worker was cut off, a coordinator
+    /// that is gone), instead of retrying for ever. Ignored with --stay.
+    #[arg(long, default_value_t = 600)]
+    coordinator_gone_secs: u64,
     /// Log lines (stderr) as plain text or as one JSON object per line, for log shippers.
     #[arg(long, default_value = "text", value_parser = ["text", "json"])]
     log_format: String,
@@ -87,6 +92,7 @@ fn main() {
             Some(WorkerError::Unauthenticated(_)) => 3,
             Some(WorkerError::Refused(_)) => 4,
             Some(WorkerError::TlsMismatch(_)) => 5,
+            Some(WorkerError::CoordinatorGone { .. }) => 6,
             _ => 1,
         };
         std::process::exit(code);
@@ -180,6 +186,8 @@ fn main_inner(args: Args) -> Result<()> {
             },
             stay: args.stay,
             coordinator_file: args.coordinator_file.clone(),
+            coordinator_gone: (!args.stay)
+                .then(|| Duration::from_secs(args.coordinator_gone_secs.max(1))),
         };
         let shutdown = async {
             let mut term =

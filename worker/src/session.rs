@@ -92,6 +92,8 @@ pub struct Session {
     /// This process, as it names itself to the coordinator in every registration (name,
     /// process id, start time): the same process registering again is the same worker.
     instance: String,
+    /// When a call last reached the coordinator.
+    last_contact: Mutex<std::time::Instant>,
     fatal: watch::Sender<Option<WorkerError>>,
     drain: watch::Sender<bool>,
     complete: watch::Sender<bool>,
@@ -128,6 +130,7 @@ impl Session {
             running: Mutex::new(BTreeSet::new()),
             dropped: watch::channel(BTreeSet::new()).0,
             instance,
+            last_contact: Mutex::new(std::time::Instant::now()),
             fatal: watch::channel(None).0,
             drain: watch::channel(false).0,
             complete: watch::channel(false).0,
@@ -226,6 +229,19 @@ impl Session {
         self.dropped.send_modify(|d| {
             d.remove(&id);
         });
+    }
+
+    /// A call reached the coordinator.
+    pub fn contact(&self) {
+        *self.last_contact.lock().unwrap_or_else(|p| p.into_inner()) = std::time::Instant::now();
+    }
+
+    /// How long since a call last reached the coordinator.
+    pub fn since_contact(&self) -> Duration {
+        self.last_contact
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .elapsed()
     }
 
     /// The jobs held now.
@@ -387,6 +403,7 @@ impl Session {
             .generation
             .fetch_add(1, std::sync::atomic::Ordering::SeqCst)
             + 1;
+        self.contact();
         tracing::info!(worker_id = %reg.worker_id, "registered");
         Ok(Registration {
             client,
@@ -423,6 +440,7 @@ impl Session {
                 .await;
             match sent {
                 Ok(answer) => {
+                    self.contact();
                     if let Some(since) = failing_since.take() {
                         tracing::warn!(coordinator = %self.url(), after_s = since.elapsed().as_secs(), "reached the coordinator again");
                     }
@@ -433,6 +451,7 @@ impl Session {
                     }
                 }
                 Err(s) if s.code() == Code::NotFound => {
+                    self.contact();
                     tracing::warn!(worker_id = %r.worker_id, "the coordinator forgot this worker (restarted, or it thought us lost): registering again");
                     self.invalidate(r.generation).await;
                     continue;

@@ -308,3 +308,50 @@ async fn a_broken_worker_alone_gives_up_nothing_once_a_healthy_worker_joins() {
         log_of(dir.path(), "coordinator")
     );
 }
+
+/// A worker whose coordinator is gone (here killed mid-study; the same as a study that ended
+/// while the worker was cut off) leaves with status 6 once it has been unreachable for
+/// `--coordinator-gone-secs`, instead of retrying for ever; with `--stay` it keeps waiting.
+#[test]
+fn a_worker_leaves_when_its_coordinator_has_been_unreachable_for_the_configured_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("gone.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let url = format!("http://127.0.0.1:{port}");
+    let gone = ["--coordinator-gone-secs", "3"];
+    let mut leaves = start_worker_with(dir.path(), "leaves", &url, &token, 1, &gone);
+    let mut stays = start_worker_with(
+        dir.path(),
+        "stays",
+        &url,
+        &token,
+        1,
+        &[gone[0], gone[1], "--stay", "--drain-timeout-secs", "2"],
+    );
+    assert!(wait_until(LONG, || stored(&db) >= 2), "no progress");
+    coordinator.kill().unwrap();
+    coordinator.wait().unwrap();
+    let killed = std::time::Instant::now();
+    let status =
+        wait_exit(&mut leaves, Duration::from_secs(30)).expect("the worker leaves by itself");
+    let after = killed.elapsed();
+    assert_eq!(status.code(), Some(6), "{}", log_of(dir.path(), "leaves"));
+    assert!(
+        after >= Duration::from_secs(2) && after < Duration::from_secs(15),
+        "left {after:?} after the coordinator died"
+    );
+    assert!(
+        log_of(dir.path(), "leaves").contains("has been unreachable for"),
+        "{}",
+        log_of(dir.path(), "leaves")
+    );
+    assert!(
+        stays.try_wait().unwrap().is_none(),
+        "the --stay worker left"
+    );
+    // (Its job's result cannot be delivered: the drain waits its 2 s for it.)
+    terminate(&stays);
+    wait_exit(&mut stays, Duration::from_secs(30)).expect("SIGTERM ends it");
+}
