@@ -84,6 +84,64 @@ impl JobResult {
     }
 }
 
+/// How a result differs from what its job must give (see [`check_result`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ResultMismatch {
+    /// The body is not the one the job's genotype develops into.
+    #[error(
+        "its body ({found} modules) is not the one the job's genotype develops into ({expected} modules, or the same count arranged otherwise)"
+    )]
+    Tree {
+        /// Modules of the body the job develops.
+        expected: usize,
+        /// Modules of the body in the result.
+        found: usize,
+    },
+    /// The measures are not those of the body.
+    #[error("its morphological measures are not those of its body")]
+    Measures,
+    /// The learned weight vector does not fit the body's brain layout.
+    #[error("it has {found} learned weights, the body's brain reads {expected}")]
+    Weights {
+        /// The body's brain layout's length.
+        expected: usize,
+        /// The result's.
+        found: usize,
+    },
+    /// The body cannot be laid out at all.
+    #[error("its body cannot be laid out: {0}")]
+    Layout(String),
+}
+
+/// Checks `result` against `job` by what can be recomputed cheaply (a result from another
+/// build, or forged, must not be stored as a success and carried on by Lamarckian
+/// inheritance): the body is the one the job's genotype develops into, the measures are that
+/// body's, and the learned weights fit its brain layout. The fitness cannot be checked without
+/// simulating again.
+pub fn check_result(job: &Job, result: &JobResult) -> Result<(), ResultMismatch> {
+    let tree = develop(&job.body, job.query, &job.config.develop);
+    if tree != result.tree {
+        return Err(ResultMismatch::Tree {
+            expected: tree.module_count(),
+            found: result.tree.module_count(),
+        });
+    }
+    let measures = measure(&tree, job.config.develop.max_modules)
+        .map_err(|e| ResultMismatch::Layout(e.to_string()))?;
+    if measures != result.measures {
+        return Err(ResultMismatch::Measures);
+    }
+    let layout = crate::genotype::brain::BrainLayout::of(&tree)
+        .map_err(|e| ResultMismatch::Layout(e.to_string()))?;
+    if layout.len() != result.learned_weights.len() {
+        return Err(ResultMismatch::Weights {
+            expected: layout.len(),
+            found: result.learned_weights.len(),
+        });
+    }
+    Ok(())
+}
+
 /// Why a job could not be evaluated. The science is deterministic, so none of these is worth
 /// retrying.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -485,6 +485,20 @@ impl Dispatch {
         Ok(drop_jobs)
     }
 
+    /// Checks a decoded result against the job it answers (the body its genotype develops
+    /// into, that body's measures, the learned weights' count:
+    /// [`coevo_common::evaluate::check_result`]), outside the lock. A job that is not pending
+    /// (done, unknown) is not checked here: `report_result` answers it.
+    pub fn check_result(&self, job: JobId, evaluated: &Evaluated) -> Result<(), String> {
+        let wire = self.lock().queue.pending_wire(job);
+        let Some(wire) = wire else {
+            return Ok(());
+        };
+        let job = queue::decode_wire(&wire).map_err(|e| e.to_string())?;
+        coevo_common::evaluate::check_result(&job, &evaluated.result)
+            .map_err(|e| format!("the result does not answer its job: {e}"))
+    }
+
     /// Whether `worker` holds lease `attempt` of `job`.
     pub fn holds(&self, worker: &str, job: JobId, attempt: u32) -> bool {
         matches!(

@@ -301,6 +301,15 @@ impl JobQueue {
         self.entries.get(&id).map(|e| &e.state)
     }
 
+    /// The wire form of job `id` while it is pending (queued or running), for checking a
+    /// result against it.
+    pub fn pending_wire(&self, id: JobId) -> Option<WireJob> {
+        self.entries
+            .get(&id)
+            .filter(|e| matches!(e.state, JobState::Queued | JobState::Running { .. }))
+            .map(|e| e.queued.wire.clone())
+    }
+
     /// The failed attempts kept with job `id`.
     pub fn failures(&self, id: JobId) -> &[AttemptFailure] {
         self.entries.get(&id).map_or(&[], |e| &e.failures)

@@ -160,12 +160,20 @@ impl CoordinatorService {
         }
         let ack = match r.outcome {
             Some(report_result_request::Outcome::Result(bytes)) => {
-                let decoded = convert::decode_result(r.result_format, &bytes).and_then(|result| {
-                    Ok(Evaluated {
-                        result,
-                        cpu_seconds: convert::decode_cpu_seconds(r.cpu_seconds)?,
+                let decoded = convert::decode_result(r.result_format, &bytes)
+                    .and_then(|result| {
+                        Ok(Evaluated {
+                            result,
+                            cpu_seconds: convert::decode_cpu_seconds(r.cpu_seconds)?,
+                        })
                     })
-                });
+                    .map_err(|e| e.to_string())
+                    // Well formed, but is it this job's? (Another build, or a forged result.)
+                    .and_then(|evaluated| {
+                        self.dispatch
+                            .check_result(r.job_id, &evaluated)
+                            .map(|()| evaluated)
+                    });
                 match decoded {
                     Ok(evaluated) => {
                         self.dispatch
@@ -179,12 +187,12 @@ impl CoordinatorService {
                                 &r.worker_id,
                                 r.job_id,
                                 r.attempt,
-                                JobFailure::new(FailureKind::InvalidResult, e.to_string()),
+                                JobFailure::new(FailureKind::InvalidResult, e.clone()),
                             )?;
                         } else {
                             tracing::warn!(worker = %r.worker_id, job = r.job_id, error = %e, "an invalid result for a job this worker does not hold: refused");
                         }
-                        return Err(Status::invalid_argument(e.to_string()));
+                        return Err(Status::invalid_argument(e));
                     }
                 }
             }

@@ -355,3 +355,95 @@ fn a_worker_leaves_when_its_coordinator_has_been_unreachable_for_the_configured_
     terminate(&stays);
     wait_exit(&mut stays, Duration::from_secs(30)).expect("SIGTERM ends it");
 }
+
+/// Results that do not answer their job (a worker built from another commit with the same
+/// science version, or a token holder forging them): one with a truncated learned brain, one
+/// with another job's body. Both refused naming what is wrong, nothing of them stored: the
+/// study's results are the local run's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn results_that_do_not_answer_their_job_are_refused_and_never_stored() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("forged.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let mut forger = client(port, "s3cret").await;
+    let me = forger
+        .register(register("forger", 4))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let mut leased = Vec::new();
+    while leased.len() < 4 {
+        let got = forger
+            .fetch_jobs(FetchJobsRequest {
+                worker_id: me.clone(),
+                free_slots: 4 - leased.len() as u32,
+                wait_ms: 5000,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        leased.extend(got.jobs);
+    }
+    // Each job computed honestly, as a worker would.
+    let computed: Vec<_> = leased
+        .iter()
+        .map(|l| {
+            let job =
+                coevo_proto::convert::decode_job(l.job_format, &l.job, &l.brain_rows, &l.brain)
+                    .unwrap();
+            coevo_common::evaluate::evaluate(&job).unwrap()
+        })
+        .collect();
+    // A job whose body has hinges (a weight to truncate), and one with another body.
+    let first = (0..computed.len())
+        .find(|&i| !computed[i].learned_weights.is_empty())
+        .expect("a body with hinges among the four");
+    let other = (0..computed.len())
+        .find(|&i| computed[i].tree != computed[first].tree)
+        .expect("two of the four jobs have different bodies");
+    let report = |result: &coevo_common::evaluate::JobResult| ReportResultRequest {
+        worker_id: me.clone(),
+        job_id: leased[first].job_id,
+        attempt: leased[first].attempt,
+        outcome: Some(report_result_request::Outcome::Result(
+            coevo_proto::convert::encode_result(result),
+        )),
+        result_format: coevo_proto::RESULT_FORMAT,
+        cpu_seconds: 1.0,
+    };
+    let mut truncated = computed[first].clone();
+    truncated.learned_weights.pop();
+    let mut swapped = computed[first].clone();
+    swapped.tree = computed[other].tree.clone();
+    swapped.measures = computed[other].measures.clone();
+    for (forged, says) in [
+        (truncated, "learned weights, the body's brain reads"),
+        (swapped, "is not the one the job's genotype develops into"),
+    ] {
+        let e = forger.report_result(report(&forged)).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
+        assert!(
+            e.message().contains("the result does not answer its job")
+                && e.message().contains(says),
+            "{}",
+            e.message()
+        );
+    }
+    let log = log_of(dir.path(), "coordinator");
+    assert!(
+        log.contains("forger") && log.contains("does not answer its job"),
+        "{log}"
+    );
+    // The forger leaves (its other leases go back when it falls silent); a real worker
+    // computes everything.
+    drop(forger);
+    let mut worker = start_worker(port, &token);
+    let status = wait_exit(&mut coordinator, LONG).expect("the study ends");
+    assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
+    wait_exit(&mut worker, Duration::from_secs(30)).expect("the worker exits");
+    assert_eq!(export(&db), reference);
+}
