@@ -117,7 +117,7 @@ pub async fn run(
                 return Err(session.fatal_error().await);
             }
         }
-        () = &mut shutdown => return Ok(Ended::Drained),
+        () = &mut shutdown => return Ok(Ended::NeverConnected),
     }
     let heartbeat = {
         let session = session.clone();
@@ -236,6 +236,8 @@ impl Drop for AbortOnDrop {
 pub enum Ended {
     /// The coordinator said its study is complete.
     Complete,
-    /// A signal drained it before that (or it was stopped before it connected).
+    /// A signal drained it before that.
     Drained,
+    /// A signal stopped it before it ever reached a coordinator.
+    NeverConnected,
 }

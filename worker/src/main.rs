@@ -213,12 +213,18 @@ fn main_inner(args: Args) -> Result<()> {
     // An evaluation abandoned by a drain timeout must not hold the process: the runtime would
     // otherwise wait for its blocking thread.
     runtime.shutdown_timeout(Duration::from_millis(500));
-    if ran? == Ended::Drained && exit_code_on_stop != 0 {
+    let ended = ran?;
+    if ended != Ended::Complete && exit_code_on_stop != 0 {
         tracing::warn!(
             code = exit_code_on_stop,
             "drained before the study was complete"
         );
         std::process::exit(i32::from(exit_code_on_stop));
+    }
+    if ended == Ended::NeverConnected {
+        // Not "complete" (0): it never reached a coordinator at all.
+        tracing::warn!("stopped by a signal before reaching any coordinator");
+        std::process::exit(7);
     }
     Ok(())
 }

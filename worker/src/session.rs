@@ -396,6 +396,12 @@ impl Session {
             .await
             .map_err(|s| match fatal(&s) {
                 Some(f) => Err(f),
+                // Hopeless: the registration itself is refused (`--threads 5000`, a name over
+                // 256 bytes), and would be every time.
+                None if s.code() == Code::InvalidArgument => Err(WorkerError::Refused(format!(
+                    "the coordinator refused this worker's registration: {}",
+                    s.message()
+                ))),
                 None => Ok(s.to_string()),
             })?
             .into_inner();

@@ -447,3 +447,39 @@ async fn results_that_do_not_answer_their_job_are_refused_and_never_stored() {
     wait_exit(&mut worker, Duration::from_secs(30)).expect("the worker exits");
     assert_eq!(export(&db), reference);
 }
+
+/// A registration the coordinator refuses as invalid (here `--threads 5000`, over its slot
+/// limit) is hopeless: the worker says why and exits 4 at once instead of retrying for ever
+/// under "cannot reach the coordinator". And a worker stopped by SIGTERM before it ever
+/// reached a coordinator exits 7, not 0 ("the study is complete").
+#[test]
+fn a_hopeless_registration_and_a_stop_before_any_coordinator_have_their_own_exit_statuses() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("refused.sqlite");
+    let port = free_port();
+    let mut coordinator = start_coordinator(&db, port, &token, false);
+    let url = format!("http://127.0.0.1:{port}");
+    let mut greedy = start_worker_at(dir.path(), "greedy", &url, &token, 5000);
+    let status = wait_exit(&mut greedy, Duration::from_secs(30))
+        .expect("a refused registration ends the worker");
+    let log = log_of(dir.path(), "greedy");
+    assert_eq!(status.code(), Some(4), "{log}");
+    assert!(
+        log.contains("refused this worker's registration") && log.contains("slots = 5000"),
+        "{log}"
+    );
+    terminate(&coordinator);
+    wait_exit(&mut coordinator, LONG).expect("the coordinator stops");
+
+    let nowhere = format!("http://127.0.0.1:{}", free_port());
+    let mut lonely = start_worker_at(dir.path(), "lonely", &nowhere, &token, 1);
+    assert!(wait_until(Duration::from_secs(20), || log_of(
+        dir.path(),
+        "lonely"
+    )
+    .contains("cannot reach")));
+    terminate(&lonely);
+    let status = wait_exit(&mut lonely, Duration::from_secs(20)).expect("SIGTERM ends it");
+    assert_eq!(status.code(), Some(7), "{}", log_of(dir.path(), "lonely"));
+}
