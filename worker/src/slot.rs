@@ -184,8 +184,27 @@ async fn run_job(
 ) -> Delivery {
     let id = leased.job_id;
     session.undrop(id);
+    // The job deadline the coordinator sent: past it, the evaluation is given up here too
+    // (its thread abandoned) and a timeout reported, so the slot takes new work.
+    let deadline = match leased.deadline_ms {
+        0 => Duration::MAX,
+        ms => Duration::from_millis(ms),
+    };
     let (outcome, cpu_seconds) = tokio::select! {
         done = evaluate_leased(&leased, spare) => done,
+        () = tokio::time::sleep(deadline), if leased.deadline_ms > 0 => {
+            tracing::warn!(job = id, deadline_secs = deadline.as_secs(), "no result within the job deadline: giving the evaluation up (its thread is abandoned)");
+            (
+                Err(JobFailure::new(
+                    FailureKind::Timeout,
+                    format!(
+                        "the evaluation took longer than the job deadline of {} s on the worker",
+                        deadline.as_secs()
+                    ),
+                )),
+                0.0,
+            )
+        }
         // Taken back at the job deadline: nobody wants the result; the slot takes new work
         // (`drop_jobs` already stopped listing the job).
         () = session.dropped(id) => return Delivery::Declined("dropped at the job deadline".into()),

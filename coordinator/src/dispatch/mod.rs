@@ -485,6 +485,11 @@ impl Dispatch {
         Ok(drop_jobs)
     }
 
+    /// The job deadline now ([`queue::JobQueue::deadline`]).
+    pub fn job_deadline(&self) -> Duration {
+        self.lock().queue.deadline(self.config.job_timeout)
+    }
+
     /// Checks a decoded result against the job it answers (the body its genotype develops
     /// into, that body's measures, the learned weights' count:
     /// [`coevo_common::evaluate::check_result`]), outside the lock. A job that is not pending

@@ -121,6 +121,7 @@ impl CoordinatorService {
             let now = Instant::now();
             let study_complete = self.dispatch.study_complete();
             if !jobs.is_empty() || now >= deadline || study_complete {
+                let job_deadline = self.dispatch.job_deadline().as_millis() as u64;
                 return Ok(Response::new(FetchJobsResponse {
                     jobs: jobs
                         .into_iter()
@@ -132,6 +133,7 @@ impl CoordinatorService {
                             job_format: JOB_FORMAT,
                             brain: l.wire.sent.brain.clone(),
                             brain_rows: l.wire.sent.brain_rows.clone(),
+                            deadline_ms: job_deadline,
                         })
                         .collect(),
                     study_complete,

@@ -483,3 +483,37 @@ fn a_hopeless_registration_and_a_stop_before_any_coordinator_have_their_own_exit
     let status = wait_exit(&mut lonely, Duration::from_secs(20)).expect("SIGTERM ends it");
     assert_eq!(status.code(), Some(7), "{}", log_of(dir.path(), "lonely"));
 }
+
+/// The worker keeps the job deadline too: a paper-sized job (minutes of simulation) under
+/// `--job-timeout-secs 1` is given up on the worker after a second (its thread abandoned),
+/// and the worker takes new work instead of sitting on it.
+#[test]
+fn a_worker_gives_up_an_evaluation_past_the_job_deadline() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("slow.sqlite");
+    let port = free_port();
+    let mut coordinator = start_serving(
+        &["run", "--preset", "paper", "--seed", "1"],
+        &db,
+        port,
+        &token,
+        &["--job-timeout-secs", "1", "--poison-failures", "1000"],
+    );
+    let url = format!("http://127.0.0.1:{port}");
+    let mut worker = start_worker_at(dir.path(), "slow", &url, &token, 1);
+    let gave_up = |n: usize| {
+        wait_until(LONG, || {
+            log_of(dir.path(), "slow")
+                .matches("no result within the job deadline: giving the evaluation up")
+                .count()
+                >= n
+        })
+    };
+    // Twice: after the first, the slot took another job.
+    assert!(gave_up(2), "{}", log_of(dir.path(), "slow"));
+    let _ = worker.kill();
+    let _ = worker.wait();
+    terminate(&coordinator);
+    wait_exit(&mut coordinator, LONG).expect("the coordinator stops");
+}
