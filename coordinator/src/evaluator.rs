@@ -264,12 +264,14 @@ impl Evaluator for QueueEvaluator {
             if let Some(until) = drain_until {
                 let running = self.dispatch.status().jobs.running;
                 if running == 0 || Instant::now() >= until {
-                    // Whatever arrived meanwhile is stored too.
+                    let abandoned = self.dispatch.status().jobs.running;
+                    // Cancelled first, then emptied: after the cancel nothing more is sent
+                    // (nor answered `accepted`), so whatever arrived up to it is stored too,
+                    // and nothing accepted is lost between the two.
+                    self.dispatch.cancel();
                     while let Ok(first) = results.try_recv() {
                         deliver(first, &mut received)?;
                     }
-                    let abandoned = self.dispatch.status().jobs.running;
-                    self.dispatch.cancel();
                     if received == jobs.len() {
                         return Ok(BatchEnd::Complete);
                     }

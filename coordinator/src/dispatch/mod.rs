@@ -206,6 +206,23 @@ struct Inner {
     stalls: u64,
 }
 
+/// Log lines said once the dispatch lock is released (a blocked stderr must never stall
+/// every call behind the lock).
+#[derive(Default)]
+struct Later(Vec<Box<dyn FnOnce()>>);
+
+impl Later {
+    fn say(&mut self, line: impl FnOnce() + 'static) {
+        self.0.push(Box::new(line));
+    }
+
+    fn run(self) {
+        for line in self.0 {
+            line();
+        }
+    }
+}
+
 /// The shared dispatch state.
 pub struct Dispatch {
     inner: Mutex<Inner>,
@@ -529,13 +546,14 @@ impl Dispatch {
         evaluated: Evaluated,
     ) -> Result<ReportAck, DispatchError> {
         let digest = result_digest(&evaluated);
+        let mut later = Later::default();
         let mut g = self.lock();
         g.registry.touch(worker, Instant::now());
         let outcome = g
             .queue
             .complete(worker, job, digest, evaluated, Instant::now())
             .ok_or(DispatchError::UnknownJob(job))?;
-        Ok(match outcome {
+        let ack = match outcome {
             ResultOutcome::Accepted {
                 index,
                 evaluated,
@@ -547,7 +565,8 @@ impl Dispatch {
                 if let Some(f) = earlier_failures.first() {
                     g.mismatches += 1;
                     let (a, b) = (g.registry.describe(&f.worker), g.registry.describe(worker));
-                    tracing::error!(job, failed_on = %a, error = %f.failure, computed_by = %b, "nondeterminism or a broken worker: the job failed on one worker and succeeded on another (the result was kept)");
+                    let error = f.failure.to_string();
+                    later.say(move || tracing::error!(job, failed_on = %a, error = %error, computed_by = %b, "nondeterminism or a broken worker: the job failed on one worker and succeeded on another (the result was kept)"));
                 }
                 if let Some(tx) = &g.results {
                     let _ = tx.send((index, Ok(*evaluated)));
@@ -568,13 +587,17 @@ impl Dispatch {
                         g.registry.describe(&first_worker),
                         g.registry.describe(worker),
                     );
-                    tracing::error!(job, first = %a, second = %b, "nondeterminism: two workers computed different results for the same job (the first was kept); check their builds and CPUs");
-                    ReportAck::no(format!(
+                    let note = format!(
                         "duplicate: the job is done already, and this result DIFFERS from the one {a} delivered (nondeterminism)"
-                    ))
+                    );
+                    later.say(move || tracing::error!(job, first = %a, second = %b, "nondeterminism: two workers computed different results for the same job (the first was kept); check their builds and CPUs"));
+                    ReportAck::no(note)
                 }
             }
-        })
+        };
+        drop(g);
+        later.run();
+        Ok(ack)
     }
 
     /// A failure of lease `attempt` of `job`, reported by `worker` (or found in its result).
@@ -586,10 +609,14 @@ impl Dispatch {
         attempt: u32,
         failure: JobFailure,
     ) -> Result<ReportAck, DispatchError> {
+        let mut later = Later::default();
         let mut g = self.lock();
         g.registry.touch(worker, Instant::now());
         let who = g.registry.describe(worker);
-        tracing::warn!(worker = %who, job, attempt, error = %failure, "a job failed");
+        let error = failure.to_string();
+        later.say(
+            move || tracing::warn!(worker = %who, job, attempt, error = %error, "a job failed"),
+        );
         let active = Self::active(&g.registry);
         let active: Vec<&str> = active.iter().map(String::as_str).collect();
         let outcome = g
@@ -604,15 +631,17 @@ impl Dispatch {
                 Instant::now(),
             )
             .ok_or(DispatchError::UnknownJob(job))?;
-        Ok(match outcome {
+        let ack = match outcome {
             FailureOutcome::Requeued => {
                 crate::telemetry::retried();
                 drop(g);
                 self.wake();
-                ReportAck::yes()
+                later.run();
+                return Ok(ReportAck::yes());
             }
             FailureOutcome::Poisoned { index, failure } => {
-                tracing::error!(job, error = %failure, "poison job: given up, stored as failed");
+                let error = failure.to_string();
+                later.say(move || tracing::error!(job, error = %error, "poison job: given up, stored as failed"));
                 if let Some(tx) = &g.results {
                     let _ = tx.send((index, Err(failure)));
                 }
@@ -621,7 +650,10 @@ impl Dispatch {
             FailureOutcome::Stale => {
                 ReportAck::no("stale: this worker does not hold the job's current lease")
             }
-        })
+        };
+        drop(g);
+        later.run();
+        Ok(ack)
     }
 
     /// A worker leaves: its leases go back to the queue.
@@ -655,6 +687,7 @@ impl Dispatch {
             );
             return 0;
         }
+        let mut later = Later::default();
         let dead = g.registry.silent(now, timeout);
         for id in &dead {
             let who = g.registry.describe(id);
@@ -662,10 +695,12 @@ impl Dispatch {
             let active = Self::active(&g.registry);
             let active: Vec<&str> = active.iter().map(String::as_str).collect();
             let back = g.queue.lost(id, self.config.poison, &active, now);
-            tracing::warn!(worker = %who, jobs = back.len(), "worker lost (silent past the lease timeout): its jobs go back to the queue, each counted as a crash of that worker (taken back if it returns)");
+            let jobs = back.len();
+            later.say(move || tracing::warn!(worker = %who, jobs, "worker lost (silent past the lease timeout): its jobs go back to the queue, each counted as a crash of that worker (taken back if it returns)"));
             for (job, outcome) in back {
                 if let FailureOutcome::Poisoned { index, failure } = outcome {
-                    tracing::error!(job, error = %failure, "a job that every worker holding it lost: poison, stored as failed");
+                    let error = failure.to_string();
+                    later.say(move || tracing::error!(job, error = %error, "a job that every worker holding it lost: poison, stored as failed"));
                     if let Some(tx) = &g.results {
                         let _ = tx.send((index, Err(failure)));
                     }
@@ -691,6 +726,7 @@ impl Dispatch {
             }
         }
         drop(g);
+        later.run();
         if !expired.is_empty() {
             tracing::warn!(jobs = ?expired, "leases expired without renewal: queued again");
         }

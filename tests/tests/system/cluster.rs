@@ -94,7 +94,8 @@ fn a_second_coordinator_on_a_database_in_use_is_refused_and_changes_nothing() {
 }
 
 /// A job that hangs on a live worker (heartbeats listing it for ever, no result): its lease is
-/// taken back at the job deadline (`--job-timeout-secs 2`), counted as a failed attempt, the
+/// taken back at the job deadline (`--job-timeout-secs 10`: long enough for every honest smoke
+/// job on a loaded machine, whose workers keep the deadline too), counted as a failed attempt, the
 /// worker is told to drop it, another worker computes it, and the study ends with the local
 /// run's results.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -105,7 +106,7 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
     let db = dir.path().join("hang.sqlite");
     let port = free_port();
     let mut coordinator =
-        start_coordinator_with(&db, port, &token, false, &["--job-timeout-secs", "2"]);
+        start_coordinator_with(&db, port, &token, false, &["--job-timeout-secs", "10"]);
     let mut hung = client(port, "s3cret").await;
     let me = hung
         .register(register("hangs", 1))
