@@ -15,7 +15,7 @@ pub mod service;
 
 use coevo_common::evaluate::Job;
 use coevo_proto::convert;
-use coevo_proto::outcome::{Evaluated, JobFailure, JobOutcome};
+use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
 use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome, WireJob};
 pub use queue::{JobId, Lease, WorkerId};
 use registry::WorkerRegistry;
@@ -562,7 +562,11 @@ impl Dispatch {
                 if let Some(w) = g.registry.touch(worker, Instant::now()) {
                     w.completed += 1;
                 }
-                if let Some(f) = earlier_failures.first() {
+                // A failure a worker reported (not a lost worker, not a deadline: those say
+                // nothing of the science) before a success elsewhere.
+                if let Some(f) = earlier_failures.iter().find(|f| {
+                    !matches!(f.failure.kind, FailureKind::Crash | FailureKind::Timeout)
+                }) {
                     g.mismatches += 1;
                     let (a, b) = (g.registry.describe(&f.worker), g.registry.describe(worker));
                     let error = f.failure.to_string();
