@@ -432,13 +432,16 @@ pub fn run(
     let bound = listener
         .local_addr()
         .map_err(|e| ExecutionError::Server(e.to_string()))?;
-    if !config.quiet {
-        eprintln!(
-            "coordinator listening on {bound}{}",
-            if server.tls.is_some() { " (TLS)" } else { "" }
-        );
+    let tls = if server.tls.is_some() { " (TLS)" } else { "" };
+    if progress.mode() == crate::progress::ProgressMode::Events {
+        // `--log-format json`: every stderr line a JSON object.
+        tracing::warn!(%bound, tls = server.tls.is_some(), "coordinator listening on {bound}{tls}");
+    } else {
+        if !config.quiet {
+            eprintln!("coordinator listening on {bound}{tls}");
+        }
+        tracing::info!(%bound, "listening");
     }
-    tracing::info!(%bound, "listening");
     progress.watch_workers(dispatch.clone());
     runtime.spawn(watch_capacity(
         dispatch.clone(),

@@ -415,9 +415,13 @@ async fn first_signal_then_exit_on_second() {
     coevo_coordinator::shutdown::signal().await;
     tokio::spawn(async {
         coevo_coordinator::shutdown::signal().await;
-        eprintln!(
-            "second signal: exiting now (every stored row is complete; continue with --resume)"
-        );
+        let text =
+            "second signal: exiting now (every stored row is complete; continue with --resume)";
+        if JSON_LOGS.load(std::sync::atomic::Ordering::Relaxed) {
+            tracing::warn!("{text}");
+        } else {
+            eprintln!("{text}");
+        }
         std::process::exit(130);
     });
 }

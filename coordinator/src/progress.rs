@@ -83,6 +83,11 @@ impl Progress {
         }
     }
 
+    /// How progress is shown (with `Events`, every stderr line must be a log event).
+    pub fn mode(&self) -> ProgressMode {
+        self.mode
+    }
+
     /// Shows the connected workers and their throughput from `dispatch`.
     pub fn watch_workers(&mut self, dispatch: std::sync::Arc<crate::dispatch::Dispatch>) {
         self.dispatch = Some(dispatch);

@@ -564,9 +564,10 @@ impl Dispatch {
                 }
                 // A failure a worker reported (not a lost worker, not a deadline: those say
                 // nothing of the science) before a success elsewhere.
-                if let Some(f) = earlier_failures.iter().find(|f| {
-                    !matches!(f.failure.kind, FailureKind::Crash | FailureKind::Timeout)
-                }) {
+                if let Some(f) = earlier_failures
+                    .iter()
+                    .find(|f| !matches!(f.failure.kind, FailureKind::Crash | FailureKind::Timeout))
+                {
                     g.mismatches += 1;
                     let (a, b) = (g.registry.describe(&f.worker), g.registry.describe(worker));
                     let error = f.failure.to_string();

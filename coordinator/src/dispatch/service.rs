@@ -365,7 +365,14 @@ pub async fn serve(
     health
         .set_service_status("", tonic_health::ServingStatus::Serving)
         .await;
-    let mut builder = tonic::transport::Server::builder();
+    // HTTP/2 keepalive pings find dead connections (a worker's host gone without a FIN), and
+    // a request may take at most the longest long poll plus a margin. (No per-connection
+    // call limit: `coevo bench-dispatch` multiplexes a thousand fake workers on one.)
+    let mut builder = tonic::transport::Server::builder()
+        .http2_keepalive_interval(Some(Duration::from_secs(20)))
+        .http2_keepalive_timeout(Some(Duration::from_secs(20)))
+        .tcp_keepalive(Some(Duration::from_secs(60)))
+        .timeout(MAX_WAIT + Duration::from_secs(30));
     if let Some(id) = tls {
         builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(
             tonic::transport::Identity::from_pem(id.cert_pem, id.key_pem),

@@ -551,6 +551,9 @@ fn json_logs_make_every_stderr_line_a_json_object() {
         "2",
         "--db",
         &db.to_string_lossy(),
+        // Serving too: its "listening" line is an event as well.
+        "--listen",
+        "127.0.0.1:0",
     ]);
     assert!(
         out.status.success(),
@@ -558,6 +561,10 @@ fn json_logs_make_every_stderr_line_a_json_object() {
         String::from_utf8_lossy(&out.stderr)
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("coordinator listening on 127.0.0.1:"),
+        "{stderr}"
+    );
     let events: Vec<Value> = stderr
         .lines()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
