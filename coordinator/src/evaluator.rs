@@ -74,6 +74,11 @@ pub fn synthetic(fail_every: u64) -> EvalFn {
         let wire = coevo_proto::convert::encode_job(job);
         let d = coevo_proto::convert::digest(&[&wire.json, &wire.rows_le_bytes(), &wire.brain]);
         let mut result = placeholder(job);
+        // The inherited weights as the learned ones: a result that answers its job (the
+        // coordinator checks the count against the body's brain).
+        if let Ok(layout) = coevo_common::genotype::brain::BrainLayout::of(&result.tree) {
+            result.learned_weights = layout.extract(&job.brain);
+        }
         result.pre_fitness = (d % 1000) as f64 / 1000.0;
         result.post_fitness = result.pre_fitness + ((d >> 10) % 1000) as f64 / 1000.0;
         result.invalid = false;

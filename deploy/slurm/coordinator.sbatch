@@ -41,8 +41,14 @@ host=${SLURMD_NODENAME:-$(hostname)}
 db=$dir/study.sqlite
 # One coordinator per database: a second submission while one runs is refused here, before it
 # touches the address file the workers follow (coevo would refuse it too, but later). The
-# running coordinator holds an flock on study.sqlite.lock; `flock -n` tries it and lets go.
-if [ -e "$db.lock" ] && ! flock -n "$db.lock" true; then
+# running coordinator holds an flock on study.sqlite.lock; `flock -n` tries it and lets go
+# (status 75 only when it is held: a file system without locks, where coevo itself only
+# warns, is not a reason to refuse).
+held=0
+if [ -e "$db.lock" ]; then
+  flock -n -E 75 "$db.lock" true || held=$?
+fi
+if [ "$held" = 75 ]; then
   echo "refusing to start: $db is in use by another coordinator ($(cat "$db.lock" 2>/dev/null || echo unknown)); scancel it first, or set another COEVO_DIR" >&2
   exit 1
 fi

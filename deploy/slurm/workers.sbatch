@@ -45,7 +45,11 @@ threads=${SLURM_CPUS_PER_TASK:-}
 name=${SLURMD_NODENAME:-$(hostname)}-${SLURM_ARRAY_TASK_ID:-0}
 # The address file is read again at every reconnection: a resubmitted coordinator on another
 # node is followed; when the coordinator removes it (the study is complete) the worker exits 0.
-args=(--coordinator-file "$url_file" --token-file "$dir/token" --name "$name" --drain-timeout-secs 60)
+# A resubmitted coordinator may wait in the queue for long: the workers wait for it for up to
+# a week (coevo-worker's default, 10 minutes, is for a coordinator that is gone for good);
+# the address file's removal at the study's end still ends them at once.
+args=(--coordinator-file "$url_file" --token-file "$dir/token" --name "$name" --drain-timeout-secs 60
+  --coordinator-gone-secs 604800)
 # Without SLURM_CPUS_PER_TASK the worker takes its cgroup's CPU quota if it has one, else the
 # CPUs it may run on (SLURM's cpuset for the job).
 if [ -n "$threads" ]; then args+=(--threads "$threads"); fi

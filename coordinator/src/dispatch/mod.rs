@@ -502,9 +502,13 @@ impl Dispatch {
         Ok(drop_jobs)
     }
 
-    /// The job deadline now ([`queue::JobQueue::deadline`]).
-    pub fn job_deadline(&self) -> Duration {
-        self.lock().queue.deadline(self.config.job_timeout)
+    /// The deadline a worker is sent with a job: the job deadline now
+    /// ([`queue::JobQueue::deadline`]) plus a tenth, at least 30 s, so that the coordinator,
+    /// whose lease started earlier and which does not count its own pauses, takes a hung job
+    /// back first; a worker's own timeout only frees its slot.
+    pub fn worker_deadline(&self) -> Duration {
+        let d = self.lock().queue.deadline(self.config.job_timeout);
+        d + (d / 10).max(Duration::from_secs(30))
     }
 
     /// Checks a decoded result against the job it answers (the body its genotype develops
@@ -617,6 +621,18 @@ impl Dispatch {
         let mut later = Later::default();
         let mut g = self.lock();
         g.registry.touch(worker, Instant::now());
+        if failure.kind == FailureKind::Timeout {
+            // The worker gave up at the deadline it was sent (a little past the
+            // coordinator's own): the slot is free, the job goes back, nothing is counted.
+            let held = g.queue.give_back(worker, job, attempt);
+            drop(g);
+            self.wake();
+            return Ok(if held {
+                ReportAck::yes()
+            } else {
+                ReportAck::no("stale: this worker does not hold the job's current lease")
+            });
+        }
         let who = g.registry.describe(worker);
         let error = failure.to_string();
         later.say(

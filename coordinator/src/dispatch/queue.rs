@@ -271,6 +271,7 @@ impl JobQueue {
         }
         self.order.clear();
         self.held.clear();
+        self.dropped.clear();
         for q in jobs {
             self.order.push_back(q.id);
             self.entries.insert(
@@ -364,6 +365,10 @@ impl JobQueue {
             }
             out.push(Self::grant(e, id, worker, now, expires));
             self.held.entry(worker.to_string()).or_default().insert(id);
+            // A drop said of an earlier lease of this job on this worker is void now.
+            if let Some(set) = self.dropped.get_mut(worker) {
+                set.remove(&id);
+            }
         }
         for id in skipped.into_iter().rev() {
             self.order.push_front(id);
@@ -578,17 +583,20 @@ impl JobQueue {
             attempt,
             failure,
         });
-        Some(self.settle(id, rule, active, now))
+        Some(self.settle(id, rule, active, now, false))
     }
 
     /// After a failure was recorded for `id` (running) at `now`: given up as poison, or
-    /// queued again.
+    /// queued again. With `crash_only` (a worker was lost) only the crash rule may give it up:
+    /// a lost worker says nothing about the failures others reported (a job that waits for a
+    /// second worker keeps waiting when that worker is partitioned away).
     fn settle(
         &mut self,
         id: JobId,
         rule: PoisonRule,
         active: &[&str],
         now: Instant,
+        crash_only: bool,
     ) -> FailureOutcome {
         let Some(e) = self.entries.get_mut(&id) else {
             return FailureOutcome::Stale;
@@ -622,7 +630,8 @@ impl JobQueue {
             reported.last().map(|f| f.failure.kind),
             Some(FailureKind::Evaluation | FailureKind::InvalidJob)
         );
-        let by_failures = !reported.is_empty()
+        let by_failures = !crash_only
+            && !reported.is_empty()
             && (workers.len() >= rule.workers
                 || (nobody_left && (deterministic || reported.len() >= rule.failures)));
         let alone = workers.len() < rule.workers
@@ -658,7 +667,10 @@ impl JobQueue {
             .iter()
             .map(|f| format!("attempt {} on {}: {}", f.attempt, f.worker, f.failure))
             .collect();
-        let (kind, what) = if crashed.len() >= rule.crashes {
+        // Said as the failures that decided it (an earlier lost worker or deadline is only
+        // in the list of attempts).
+        let decided = reported.first().map_or(first, |f| &f.failure);
+        let (kind, what) = if crashed.len() >= rule.crashes && !by_failures {
             (
                 FailureKind::Crash,
                 format!(
@@ -667,7 +679,7 @@ impl JobQueue {
                 ),
             )
         } else {
-            (first.kind, first.message.clone())
+            (decided.kind, decided.message.clone())
         };
         FailureOutcome::Poisoned {
             index: e.queued.index,
@@ -712,7 +724,7 @@ impl JobQueue {
                 ),
             });
             self.lease_expiries += 1;
-            out.push((id, self.settle(id, rule, active, now)));
+            out.push((id, self.settle(id, rule, active, now, true)));
         }
         out
     }
@@ -749,12 +761,15 @@ impl JobQueue {
             .entries
             .iter()
             .filter_map(|(id, e)| match &e.state {
+                // (Not the coordinator's own threads: they cannot be told to drop a job.)
                 JobState::Running {
                     worker,
                     attempt,
                     leased_at,
                     ..
-                } if now.saturating_duration_since(*leased_at) > deadline => {
+                } if now.saturating_duration_since(*leased_at) > deadline
+                    && worker != super::registry::LOCAL_WORKER =>
+                {
                     Some((*id, worker.clone(), *attempt))
                 }
                 _ => None,
@@ -778,10 +793,23 @@ impl JobQueue {
                 });
             }
             self.dropped.entry(worker.clone()).or_default().insert(id);
-            let outcome = self.settle(id, rule, active, now);
+            let outcome = self.settle(id, rule, active, now, false);
             out.push((id, worker, outcome));
         }
         out
+    }
+
+    /// Worker `worker` gave lease `attempt` of `id` up at its own deadline: queued again,
+    /// counting nothing (the coordinator's own deadline, which does not count its pauses,
+    /// is what counts a hang). Whether it held that lease.
+    pub fn give_back(&mut self, worker: &str, id: JobId, attempt: u32) -> bool {
+        let holds = self.entries.get(&id).is_some_and(|e| {
+            matches!(&e.state, JobState::Running { worker: w, attempt: a, .. } if w == worker && *a == attempt)
+        });
+        if holds {
+            self.requeue(id);
+        }
+        holds
     }
 
     /// Of the jobs `worker` lists as running, those it must drop: their lease was taken back
@@ -1241,7 +1269,15 @@ mod tests {
             q.lease("a", 1, t0 + 60 * S, t0 + 61 * S, || vec!["a"])
                 .is_empty()
         );
-        // ... but another worker that joins meanwhile gets it, and it succeeds.
+        // ... but another worker that joins meanwhile gets it. If that one is lost (a
+        // partition), the job still waits: a lost worker is no evidence against it.
+        let l = q.lease("c", 1, t0 + 30 * S, t0 + 31 * S, || vec!["a", "c"]);
+        assert_eq!(l.len(), 1);
+        assert_eq!(
+            q.lost("c", rule, &["a"], t0 + 40 * S),
+            vec![(0, FailureOutcome::Requeued)]
+        );
+        // And it succeeds on the next one.
         let l = q.lease("b", 1, t0 + 60 * S, t0 + 61 * S, || vec!["a", "b"]);
         assert_eq!(l.len(), 1);
         let ev = evaluated(&q, 0);

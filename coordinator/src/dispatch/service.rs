@@ -121,7 +121,7 @@ impl CoordinatorService {
             let now = Instant::now();
             let study_complete = self.dispatch.study_complete();
             if !jobs.is_empty() || now >= deadline || study_complete {
-                let job_deadline = self.dispatch.job_deadline().as_millis() as u64;
+                let job_deadline = self.dispatch.worker_deadline().as_millis() as u64;
                 return Ok(Response::new(FetchJobsResponse {
                     jobs: jobs
                         .into_iter()

@@ -485,11 +485,13 @@ fn a_hopeless_registration_and_a_stop_before_any_coordinator_have_their_own_exit
     assert_eq!(status.code(), Some(7), "{}", log_of(dir.path(), "lonely"));
 }
 
-/// The worker keeps the job deadline too: a paper-sized job (minutes of simulation) under
-/// `--job-timeout-secs 1` is given up on the worker after a second (its thread abandoned),
-/// and the worker takes new work instead of sitting on it.
+/// A real worker with a job past its deadline: a paper-sized job (minutes of simulation)
+/// under `--job-timeout-secs 1` is taken back after a second and the worker, told so in a
+/// heartbeat answer, drops it (its thread abandoned) and takes new work instead of sitting on
+/// it. (Its own timer, sent with the job, fires only 30 s later: the coordinator's comes
+/// first.)
 #[test]
-fn a_worker_gives_up_an_evaluation_past_the_job_deadline() {
+fn a_worker_drops_an_evaluation_taken_back_at_the_job_deadline() {
     let dir = tempfile::tempdir().unwrap();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("slow.sqlite");
@@ -506,7 +508,7 @@ fn a_worker_gives_up_an_evaluation_past_the_job_deadline() {
     let gave_up = |n: usize| {
         wait_until(LONG, || {
             log_of(dir.path(), "slow")
-                .matches("no result within the job deadline: giving the evaluation up")
+                .matches("the coordinator took this job back at its deadline")
                 .count()
                 >= n
         })
