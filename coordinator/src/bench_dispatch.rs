@@ -377,6 +377,7 @@ pub mod fake_workers {
                             state: WorkerState::Active as i32,
                             running: running.len() as u32,
                             running_jobs: running,
+                            delivering_jobs: Vec::new(),
                         })
                         .await;
                     tally.heartbeats.fetch_add(1, Ordering::Relaxed);

@@ -87,6 +87,8 @@ pub struct Session {
     generation: std::sync::atomic::AtomicU64,
     /// The jobs this worker holds (running, or with a result not yet delivered).
     pub running: Mutex<BTreeSet<u64>>,
+    /// Of those, the ones evaluated whose report is on its way.
+    pub delivering: Mutex<BTreeSet<u64>>,
     /// Jobs the coordinator took back at the job deadline: their slots stop waiting for them.
     dropped: watch::Sender<BTreeSet<u64>>,
     /// This process, as it names itself to the coordinator in every registration (name,
@@ -128,6 +130,7 @@ impl Session {
             current: tokio::sync::Mutex::new(None),
             generation: std::sync::atomic::AtomicU64::new(0),
             running: Mutex::new(BTreeSet::new()),
+            delivering: Mutex::new(BTreeSet::new()),
             dropped: watch::channel(BTreeSet::new()).0,
             instance,
             last_contact: Mutex::new(std::time::Instant::now()),
@@ -441,6 +444,14 @@ impl Session {
                     worker_id: r.worker_id.clone(),
                     state: state as i32,
                     running: running.len() as u32,
+                    delivering_jobs: {
+                        let d = self.delivering.lock().unwrap_or_else(|p| p.into_inner());
+                        running
+                            .iter()
+                            .copied()
+                            .filter(|id| d.contains(id))
+                            .collect()
+                    },
                     running_jobs: running,
                 })
                 .await;

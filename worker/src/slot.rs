@@ -220,9 +220,20 @@ async fn run_job(
         result_format: RESULT_FORMAT,
         cpu_seconds,
     };
+    // Evaluated: from now on the deadline does not apply (the report may be held up).
+    session
+        .delivering
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .insert(id);
     let delivered = deliver(session, request, slot).await;
     session
         .running
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .remove(&id);
+    session
+        .delivering
         .lock()
         .unwrap_or_else(|p| p.into_inner())
         .remove(&id);

@@ -469,12 +469,14 @@ impl Dispatch {
 
     /// A heartbeat: `running` are the jobs the worker holds; their leases are renewed, and
     /// its other leases older than one heartbeat interval go back to the queue. Returns the
-    /// jobs it must drop (their lease was taken back at the job deadline).
+    /// jobs it must drop (their lease was taken back at the job deadline). `delivering` (of
+    /// `running`) are finished, their reports on the way: no deadline applies to them.
     pub fn heartbeat(
         &self,
         worker: &str,
         draining: bool,
         running: &[JobId],
+        delivering: &[JobId],
     ) -> Result<Vec<JobId>, DispatchError> {
         let now = Instant::now();
         let mut g = self.lock();
@@ -492,6 +494,7 @@ impl Dispatch {
             // fetch answer and the heartbeat can cross, and be delayed on the way).
             (2 * self.config.heartbeat_interval).max(self.config.lease_timeout / 2),
         );
+        g.queue.delivering(worker, delivering);
         let drop_jobs = g.queue.to_drop(worker, running);
         if !missing.is_empty() {
             let who = g.registry.describe(worker);

@@ -163,6 +163,9 @@ struct Entry {
     /// Set when the job, failed by one worker alone, waits for another (see
     /// [`PoisonRule::wait`]); until then its failer does not get it back.
     parked_until: Option<Instant>,
+    /// The lease holder said its evaluation is finished and its report on the way: the
+    /// deadline no longer applies to this lease (a report held up by the network is no hang).
+    delivering: bool,
 }
 
 /// A lease handed to a worker.
@@ -282,6 +285,7 @@ impl JobQueue {
                     leases: 0,
                     failures: Vec::new(),
                     parked_until: None,
+                    delivering: false,
                 },
             );
         }
@@ -378,6 +382,7 @@ impl JobQueue {
 
     fn grant(e: &mut Entry, id: JobId, worker: &str, now: Instant, expires: Instant) -> Lease {
         e.leases += 1;
+        e.delivering = false;
         e.state = JobState::Running {
             worker: worker.to_string(),
             attempt: e.leases,
@@ -449,6 +454,18 @@ impl JobQueue {
             self.requeue(id);
         }
         missing
+    }
+
+    /// `worker` says the jobs `ids` it holds are finished and their reports on the way: the
+    /// job deadline no longer applies to those leases.
+    pub fn delivering(&mut self, worker: &str, ids: &[JobId]) {
+        for id in ids {
+            if let Some(e) = self.entries.get_mut(id)
+                && matches!(&e.state, JobState::Running { worker: w, .. } if w == worker)
+            {
+                e.delivering = true;
+            }
+        }
     }
 
     /// Queues again every lease past its expiry (returned).
@@ -760,6 +777,7 @@ impl JobQueue {
         let mut late: Vec<(JobId, WorkerId, u32)> = self
             .entries
             .iter()
+            .filter(|(_, e)| !e.delivering)
             .filter_map(|(id, e)| match &e.state {
                 // (Not the coordinator's own threads: they cannot be told to drop a job.)
                 JobState::Running {
@@ -1211,6 +1229,15 @@ mod tests {
         q.extend_all(t0 + 903 * S, 700 * S);
         assert!(q.overdue(t0 + 950 * S, 800 * S, RULE, AB).is_empty());
         assert_eq!(q.oldest_lease(t0 + 950 * S), 250 * S);
+        // Its holder says the result is on its way (a report held up by the network): no
+        // deadline applies any more.
+        let mut late = queue(2);
+        late.lease_t("a", 1, t0, t0 + 1000 * S);
+        late.lease_t("b", 1, t0, t0 + 1000 * S);
+        late.delivering("a", &[0]);
+        late.delivering("a", &[1]); // Not its lease: ignored.
+        let overdue = late.overdue(t0 + 1501 * S, 800 * S, RULE, AB);
+        assert_eq!(overdue.iter().map(|o| o.0).collect::<Vec<_>>(), vec![1]);
         assert_eq!(q.overdue(t0 + 1501 * S, 800 * S, RULE, AB).len(), 1);
     }
 

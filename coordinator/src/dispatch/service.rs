@@ -238,9 +238,9 @@ impl CoordinatorService {
                 r.running_jobs.len()
             )));
         }
-        let drop_jobs = self
-            .dispatch
-            .heartbeat(&r.worker_id, draining, &r.running_jobs)?;
+        let drop_jobs =
+            self.dispatch
+                .heartbeat(&r.worker_id, draining, &r.running_jobs, &r.delivering_jobs)?;
         Ok(Response::new(HeartbeatResponse {
             study_complete: self.dispatch.study_complete(),
             drop_jobs,

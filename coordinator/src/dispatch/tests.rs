@@ -95,12 +95,12 @@ fn heartbeats_renew_leases_and_requeue_what_they_do_not_list() {
     assert_eq!(leases.len(), 2);
     std::thread::sleep(Duration::from_millis(150));
     // The worker runs only the first (the second's fetch answer was lost).
-    d.heartbeat(&a, false, &[leases[0].id]).unwrap();
+    d.heartbeat(&a, false, &[leases[0].id], &[]).unwrap();
     let s = d.status();
     assert_eq!((s.jobs.running, s.jobs.queued), (1, 1));
     // Renewed: still running after the original lease timeout.
     std::thread::sleep(Duration::from_millis(100));
-    d.heartbeat(&a, false, &[leases[0].id]).unwrap();
+    d.heartbeat(&a, false, &[leases[0].id], &[]).unwrap();
     d.reap(Instant::now(), Duration::ZERO);
     assert_eq!(d.status().jobs.running, 1);
     // Silent past the lease timeout: lost, its job queued again, nothing failed.

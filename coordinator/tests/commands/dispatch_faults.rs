@@ -118,7 +118,9 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
             if last_beat.elapsed() >= interval {
                 last_beat = Instant::now();
                 let ids: Vec<u64> = held.iter().map(|l| l.id).collect();
-                if let Err(DispatchError::UnknownWorker(_)) = dispatch.heartbeat(&id, false, &ids) {
+                if let Err(DispatchError::UnknownWorker(_)) =
+                    dispatch.heartbeat(&id, false, &ids, &[])
+                {
                     break; // Forgotten: register again.
                 }
             }

@@ -146,6 +146,7 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
                 state: 1,
                 running: 1,
                 running_jobs: vec![job],
+                delivering_jobs: Vec::new(),
             })
             .await
         {

@@ -90,6 +90,7 @@ async fn refusals_are_clear_and_change_nothing() {
             state: 1,
             running: 0,
             running_jobs: vec![],
+            delivering_jobs: Vec::new(),
         })
         .await
         .unwrap_err();
@@ -280,24 +281,28 @@ async fn refusals_are_clear_and_change_nothing() {
                         state: 1,
                         running: 0,
                         running_jobs: vec![],
+                        delivering_jobs: Vec::new(),
                     },
                     0 => HeartbeatRequest {
                         worker_id: unknown,
                         state: 1,
                         running: 0,
                         running_jobs: vec![],
+                        delivering_jobs: Vec::new(),
                     },
                     1 => HeartbeatRequest {
                         worker_id: me.clone(),
                         state: [0, 3, -1, 99][below(&mut rng, 4)],
                         running: 0,
                         running_jobs: vec![],
+                        delivering_jobs: Vec::new(),
                     },
                     _ => HeartbeatRequest {
                         worker_id: me.clone(),
                         state: 1,
                         running: 0,
                         running_jobs: (0..5000).collect(),
+                        delivering_jobs: Vec::new(),
                     },
                 })
                 .await
