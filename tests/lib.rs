@@ -428,6 +428,57 @@ pub mod raw_client {
         panic!("the coordinator does not answer");
     }
 
+    /// A fake worker: a registered raw client.
+    pub struct FakeWorker {
+        /// Its client.
+        pub client: Client,
+        /// Its worker id.
+        pub id: String,
+    }
+
+    impl FakeWorker {
+        /// Registers as the process `name` with `slots` at the coordinator on loopback `port`.
+        pub async fn join(port: u16, token: &'static str, name: &str, slots: u32) -> FakeWorker {
+            let mut client = client(port, token).await;
+            let id = client
+                .register(register(name, slots))
+                .await
+                .expect("registered")
+                .into_inner()
+                .worker_id;
+            FakeWorker { client, id }
+        }
+
+        /// One long poll for up to `n` jobs (waiting up to `wait_ms`).
+        pub async fn fetch(
+            &mut self,
+            n: u32,
+            wait_ms: u32,
+        ) -> Result<coevo_proto::v1::FetchJobsResponse, tonic::Status> {
+            self.client
+                .fetch_jobs(coevo_proto::v1::FetchJobsRequest {
+                    worker_id: self.id.clone(),
+                    free_slots: n,
+                    wait_ms,
+                })
+                .await
+                .map(tonic::Response::into_inner)
+        }
+
+        /// Leases until it holds `n` jobs.
+        pub async fn fetch_exactly(&mut self, n: usize) -> Vec<coevo_proto::v1::LeasedJob> {
+            let mut leased = Vec::new();
+            while leased.len() < n {
+                let got = self
+                    .fetch((n - leased.len()) as u32, 5000)
+                    .await
+                    .expect("a fetch");
+                leased.extend(got.jobs);
+            }
+            leased
+        }
+    }
+
     /// A registration of this build's versions, the process named by `name` alone (another
     /// name: another worker process).
     pub fn register(name: &str, slots: u32) -> coevo_proto::v1::RegisterRequest {

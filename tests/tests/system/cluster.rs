@@ -3,10 +3,8 @@
 //! database in use, a job that hangs on a live worker, a job that kills every worker it is
 //! handed to, a broken worker alone.
 
-use coevo_proto::v1::{
-    Failure, FetchJobsRequest, HeartbeatRequest, ReportResultRequest, report_result_request,
-};
-use coevo_tests::raw_client::{client, register};
+use coevo_proto::v1::{Failure, HeartbeatRequest, ReportResultRequest, report_result_request};
+use coevo_tests::raw_client::FakeWorker;
 use coevo_tests::*;
 use std::time::Duration;
 
@@ -107,27 +105,8 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
     let port = free_port();
     let mut coordinator =
         start_coordinator_with(&db, port, &token, false, &["--job-timeout-secs", "10"]);
-    let mut hung = client(port, "s3cret").await;
-    let me = hung
-        .register(register("hangs", 1))
-        .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
-    let job = loop {
-        let got = hung
-            .fetch_jobs(FetchJobsRequest {
-                worker_id: me.clone(),
-                free_slots: 1,
-                wait_ms: 5000,
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        if let Some(j) = got.jobs.first() {
-            break j.job_id;
-        }
-    };
+    let mut hung = FakeWorker::join(port, "s3cret", "hangs", 1).await;
+    let job = hung.fetch_exactly(1).await[0].job_id;
     // The healthy worker does everything else, and the hung job once it is taken back.
     let mut worker = start_worker(port, &token);
     let mut told_to_drop = false;
@@ -141,8 +120,9 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
         // Heartbeats that list the job for ever: the lease is renewed, and only the deadline
         // takes it back.
         if let Ok(answer) = hung
+            .client
             .heartbeat(HeartbeatRequest {
-                worker_id: me.clone(),
+                worker_id: hung.id.clone(),
                 state: 1,
                 running: 1,
                 running_jobs: vec![job],
@@ -172,27 +152,11 @@ async fn a_job_that_hangs_on_a_live_worker_is_taken_back_at_the_deadline() {
 /// Fetches one job as worker `name` (a new process): its id. The worker then says nothing more,
 /// as a worker killed by its job would.
 async fn fetch_one_and_die(port: u16, name: &str) -> u64 {
-    let mut c = client(port, "s3cret").await;
-    let me = c
-        .register(register(name, 1))
+    FakeWorker::join(port, "s3cret", name, 1)
         .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
-    loop {
-        let got = c
-            .fetch_jobs(FetchJobsRequest {
-                worker_id: me.clone(),
-                free_slots: 1,
-                wait_ms: 5000,
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        if let Some(j) = got.jobs.first() {
-            return j.job_id;
-        }
-    }
+        .fetch_exactly(1)
+        .await[0]
+        .job_id
 }
 
 /// A job that kills every worker it is handed to (out of memory, a stack overflow): each
@@ -250,32 +214,21 @@ async fn a_broken_worker_alone_gives_up_nothing_once_a_healthy_worker_joins() {
     let db = dir.path().join("broken.sqlite");
     let port = free_port();
     let mut coordinator = start_coordinator(&db, port, &token, false);
-    let mut broken = client(port, "s3cret").await;
-    let me = broken
-        .register(register("broken", 2))
-        .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
+    let mut broken = FakeWorker::join(port, "s3cret", "broken", 2).await;
     let mut refused = 0;
     let mut healthy = None;
     loop {
-        let got = broken
-            .fetch_jobs(FetchJobsRequest {
-                worker_id: me.clone(),
-                free_slots: 2,
-                wait_ms: 500,
-            })
-            .await;
-        let Ok(got) = got else { break };
-        let got = got.into_inner();
+        let Ok(got) = broken.fetch(2, 500).await else {
+            break;
+        };
         if got.study_complete {
             break;
         }
         for j in got.jobs {
             let _ = broken
+                .client
                 .report_result(ReportResultRequest {
-                    worker_id: me.clone(),
+                    worker_id: broken.id.clone(),
                     job_id: j.job_id,
                     attempt: j.attempt,
                     outcome: Some(report_result_request::Outcome::Failure(Failure {
@@ -370,26 +323,9 @@ async fn results_that_do_not_answer_their_job_are_refused_and_never_stored() {
     let db = dir.path().join("forged.sqlite");
     let port = free_port();
     let mut coordinator = start_coordinator(&db, port, &token, false);
-    let mut forger = client(port, "s3cret").await;
-    let me = forger
-        .register(register("forger", 4))
-        .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
-    let mut leased = Vec::new();
-    while leased.len() < 4 {
-        let got = forger
-            .fetch_jobs(FetchJobsRequest {
-                worker_id: me.clone(),
-                free_slots: 4 - leased.len() as u32,
-                wait_ms: 5000,
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        leased.extend(got.jobs);
-    }
+    let mut forger = FakeWorker::join(port, "s3cret", "forger", 4).await;
+    let leased = forger.fetch_exactly(4).await;
+    let me = forger.id.clone();
     // Each job computed honestly, as a worker would.
     let computed: Vec<_> = leased
         .iter()
@@ -426,7 +362,11 @@ async fn results_that_do_not_answer_their_job_are_refused_and_never_stored() {
         (truncated, "learned weights, the body's brain reads"),
         (swapped, "is not the one the job's genotype develops into"),
     ] {
-        let e = forger.report_result(report(&forged)).await.unwrap_err();
+        let e = forger
+            .client
+            .report_result(report(&forged))
+            .await
+            .unwrap_err();
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(
             e.message().contains("the result does not answer its job")
