@@ -733,9 +733,10 @@ impl Dispatch {
         }
         let expired = g.queue.expire(now);
         let deadline = g.queue.deadline(self.config.job_timeout);
-        let active = Self::active(&g.registry);
-        let active: Vec<&str> = active.iter().map(String::as_str).collect();
-        let overdue = g.queue.overdue(now, deadline, self.config.poison, &active);
+        let Inner {
+            queue, registry, ..
+        } = &mut *g;
+        let overdue = queue.overdue(now, deadline, self.config.poison, || Self::active(registry));
         let mut said = Vec::new();
         for (job, worker, outcome) in &overdue {
             let who = g.registry.describe(worker);

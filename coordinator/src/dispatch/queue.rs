@@ -765,14 +765,15 @@ impl JobQueue {
 
     /// Takes back every lease held longer than `deadline` at `now` (a hang is a failure):
     /// each counts as a failed attempt of its holder, with the poison rule applied as to a
-    /// reported failure, and its holder is told to drop it ([`JobQueue::to_drop`]). Returns
+    /// reported failure (`active`: who could take the jobs), and its holder is told to drop it
+    /// ([`JobQueue::to_drop`]). Returns
     /// each such job with its holder and what became of it.
     pub fn overdue(
         &mut self,
         now: Instant,
         deadline: Duration,
         rule: PoisonRule,
-        active: &[&str],
+        active: impl FnOnce() -> Vec<String>,
     ) -> Vec<(JobId, WorkerId, FailureOutcome)> {
         let mut late: Vec<(JobId, WorkerId, u32)> = self
             .entries
@@ -794,6 +795,12 @@ impl JobQueue {
             })
             .collect();
         late.sort_unstable();
+        if late.is_empty() {
+            return Vec::new();
+        }
+        // Who could take the jobs, listed only when one is late (not on every reaper tick).
+        let active = active();
+        let active: Vec<&str> = active.iter().map(String::as_str).collect();
         let mut out = Vec::new();
         for (id, worker, attempt) in late {
             let failure = JobFailure::new(
@@ -811,7 +818,7 @@ impl JobQueue {
                 });
             }
             self.dropped.entry(worker.clone()).or_default().insert(id);
-            let outcome = self.settle(id, rule, active, now, false);
+            let outcome = self.settle(id, rule, &active, now, false);
             out.push((id, worker, outcome));
         }
         out
@@ -912,6 +919,10 @@ mod tests {
         wait: Duration::ZERO,
     };
     const S: Duration = Duration::from_secs(1);
+
+    fn owned(workers: &[&str]) -> Vec<String> {
+        workers.iter().map(|w| w.to_string()).collect()
+    }
     const AB: &[&str] = &["a", "b"];
 
     impl JobQueue {
@@ -1189,8 +1200,11 @@ mod tests {
             // "a" alone: it gets the job back after failing it.
             let l = q.lease("a", 1, t, t + 1000 * deadline, || vec!["a"]);
             assert_eq!(l.len(), 1, "attempt {attempt}");
-            assert!(q.overdue(t + deadline, deadline, RULE, &["a"]).is_empty());
-            let late = q.overdue(t + deadline + S, deadline, RULE, &["a"]);
+            assert!(
+                q.overdue(t + deadline, deadline, RULE, || owned(&["a"]))
+                    .is_empty()
+            );
+            let late = q.overdue(t + deadline + S, deadline, RULE, || owned(&["a"]));
             assert_eq!(late.len(), 1);
             let (id, worker, outcome) = &late[0];
             assert_eq!((*id, worker.as_str()), (0, "a"));
@@ -1227,7 +1241,10 @@ mod tests {
         // The other job, leased at t0; the coordinator was paused for 700 s at t0 + 200 s.
         q.lease_t("a", 1, t0, t0 + 1000 * S);
         q.extend_all(t0 + 903 * S, 700 * S);
-        assert!(q.overdue(t0 + 950 * S, 800 * S, RULE, AB).is_empty());
+        assert!(
+            q.overdue(t0 + 950 * S, 800 * S, RULE, || owned(AB))
+                .is_empty()
+        );
         assert_eq!(q.oldest_lease(t0 + 950 * S), 250 * S);
         // Its holder says the result is on its way (a report held up by the network): no
         // deadline applies any more.
@@ -1236,9 +1253,12 @@ mod tests {
         late.lease_t("b", 1, t0, t0 + 1000 * S);
         late.delivering("a", &[0]);
         late.delivering("a", &[1]); // Not its lease: ignored.
-        let overdue = late.overdue(t0 + 1501 * S, 800 * S, RULE, AB);
+        let overdue = late.overdue(t0 + 1501 * S, 800 * S, RULE, || owned(AB));
         assert_eq!(overdue.iter().map(|o| o.0).collect::<Vec<_>>(), vec![1]);
-        assert_eq!(q.overdue(t0 + 1501 * S, 800 * S, RULE, AB).len(), 1);
+        assert_eq!(
+            q.overdue(t0 + 1501 * S, 800 * S, RULE, || owned(AB)).len(),
+            1
+        );
     }
 
     #[test]
