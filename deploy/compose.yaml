@@ -20,11 +20,13 @@ services:
       - |
         if [ -s /data/study.sqlite ]; then
           exec coevo study --resume --db /data/study.sqlite --listen 0.0.0.0:50051 \
-            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60
+            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60 \
+            --linger-secs "$${COEVO_LINGER_SECS}"
         else
           exec coevo study --preset "$${COEVO_PRESET}" --runs "$${COEVO_RUNS}" \
             --seed "$${COEVO_SEED}" --db /data/study.sqlite --listen 0.0.0.0:50051 \
-            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60
+            --local-threads 0 --token-file /run/secrets/coevo_token --drain-timeout-secs 60 \
+            --linger-secs "$${COEVO_LINGER_SECS}"
         fi
     # SIGTERM (docker stop) drains: longer than --drain-timeout-secs.
     stop_grace_period: 90s
@@ -32,6 +34,8 @@ services:
       COEVO_PRESET: ${COEVO_PRESET:-quick}
       COEVO_RUNS: ${COEVO_RUNS:-2}
       COEVO_SEED: ${COEVO_SEED:-1}
+      # Once the study is complete: how long to wait for workers that may not have heard it.
+      COEVO_LINGER_SECS: ${COEVO_LINGER_SECS:-120}
       RUST_LOG: ${RUST_LOG:-info}
     volumes:
       - coevo-data:/data

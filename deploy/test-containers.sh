@@ -11,6 +11,8 @@ ROOT=$(cd "$(dirname "$0")/.." && pwd)
 export COEVO_PROFILE=${COEVO_PROFILE:-debug}
 export COEVO_IMAGE=${COEVO_IMAGE:-coevo:latest}
 export COEVO_PRESET=smoke COEVO_RUNS=${COEVO_TEST_RUNS:-3} COEVO_SEED=5 RUST_LOG=info
+# The finished coordinator's wait for workers that may not have heard the end (default 120 s).
+export COEVO_LINGER_SECS=20
 BIN=$ROOT/target/$COEVO_PROFILE
 P=coevoct$$
 TMP=$(mktemp -d)
@@ -22,6 +24,7 @@ cleanup() {
   if [ -n "$local_pid" ]; then kill -KILL "$local_pid" 2>/dev/null || true; wait "$local_pid" 2>/dev/null || true; fi
   dc down -v --remove-orphans -t 3 >/dev/null 2>&1 || true
   ours | xargs -r docker rm -f >/dev/null 2>&1 || true
+  docker rm -f "${P}_k8s" >/dev/null 2>&1 || true
   docker network rm "${P}_coevo" >/dev/null 2>&1 || true
   docker volume rm "${P}_coevo-data" >/dev/null 2>&1 || true
   rm -rf "$TMP"
@@ -145,8 +148,38 @@ has "$(coordinator)" "continue with: coevo study --resume" || fail "the coordina
 ok "the coordinator stopped cleanly on SIGTERM (as PID 1) and said how to resume"
 wait_for 120 "the new worker to register with the restarted coordinator" sh -c "[ \$(docker logs $w3 2>&1 | grep -c ' registered') -gt $regs ]"
 ok "the workers reconnected"
+
+# A pod of the Kubernetes worker Job that misses the end would, without --exit-code-on-gone 0,
+# fail once its coordinator is gone and be restarted for ever (the Job never completing). Run
+# a worker container exactly as deploy/k8s/workers.yaml runs it (the Service's name resolved
+# to the coordinator container, --coordinator-gone-secs shortened from its 900 s), cut it off,
+# and check that it leaves with status 0: under the manifest's restartPolicy OnFailure the pod
+# Succeeded, and a work-queue Job completes once its pods have.
+step "a pod of deploy/k8s/workers.yaml cut off from the coordinator leaves and succeeds (exit 0): the Job completes"
+mapfile -t k8s_args < <(awk '/^ *args:/{a=1;next} a&&/^ *#/{next} a&&/^ *- /{sub(/^ *- /,""); gsub(/"/,""); print; next} a{exit}' "$ROOT/deploy/k8s/workers.yaml")
+shortened=
+for i in "${!k8s_args[@]}"; do
+  if [ "${k8s_args[$i]}" = --coordinator-gone-secs ]; then k8s_args[$((i + 1))]=8; shortened=1; fi
+done
+[ -n "$shortened" ] || fail "deploy/k8s/workers.yaml does not set --coordinator-gone-secs"
+[ "${k8s_args[0]}" = --coordinator ] || fail "unexpected arguments in deploy/k8s/workers.yaml: ${k8s_args[*]}"
+cip=$(docker inspect -f "{{(index .NetworkSettings.Networks \"${P}_coevo\").IPAddress}}" "$(coordinator)")
+k8s_host=$(echo "${k8s_args[1]}" | sed -E 's#^https?://([^:/]+).*#\1#')
+docker run -d --name "${P}_k8s" --network "${P}_coevo" --add-host "$k8s_host:$cip" \
+  -v "$TMP/token:/secrets/token:ro" -e RUST_LOG=info "$COEVO_IMAGE" "${k8s_args[@]}" >/dev/null
+w4=${P}_k8s
+wait_for 60 "the Kubernetes worker to register" has "$w4" " registered"
+docker network disconnect "${P}_coevo" "$w4"
+wait_for 90 "the cut-off Kubernetes worker to leave" exited "$w4"
+code=$(docker inspect -f '{{.State.ExitCode}}' "$w4")
+[ "$code" = 0 ] || { logs "$w4" | tail -5 >&2; fail "the cut-off Kubernetes worker exited $code, expected 0 (--exit-code-on-gone 0)"; }
+has "$w4" "has been unreachable for" || fail "the Kubernetes worker did not say why it left"
+ok "exit 0 after 8 s cut off ($(logs "$w4" | grep -o 'has been unreachable for [0-9]* s' | head -1)): the pod Succeeded"
+
 wait_for 600 "the study to finish" exited "$(coordinator)"
 same_as_local study
+has "$(coordinator)" "may not have heard it" || fail "the finished coordinator did not wait for the worker that was cut off"
+ok "the finished coordinator waited (--linger-secs $COEVO_LINGER_SECS) for the worker lost near the end: $(logs "$(coordinator)" | grep -o 'waiting up to [0-9]* s for [0-9]* worker(s)' | head -1)"
 wait_for 30 "worker 3 to exit when the study is complete" exited "$w3"
 [ "$(docker inspect -f '{{.State.ExitCode}}' "$w3")" = 0 ] || fail "worker 3 exited $(docker inspect -f '{{.State.ExitCode}}' "$w3") after the study, expected 0"
 has "$w3" "the study is complete" || fail "worker 3 did not say the study is complete"

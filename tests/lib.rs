@@ -195,7 +195,8 @@ pub fn spawn_coevo(dir: &Path, name: &str, args: &[String]) -> Child {
 }
 
 /// Starts `coevo COMMAND` (e.g. `run --preset smoke --seed 7`, or `--resume`) serving only
-/// remote workers on loopback `port` with `token`, writing `db`; `extra` flags are appended.
+/// remote workers on loopback `port` with `token`, writing `db`; `extra` flags are appended
+/// (and `--linger-secs 3` unless they name it).
 /// Its log is `coordinator.log` beside `db`.
 pub fn start_serving(
     command: &[&str],
@@ -223,6 +224,11 @@ pub fn start_serving(
         .map(String::from),
     );
     args.extend(extra.iter().map(|s| s.to_string()));
+    // A finished study waits up to --linger-secs (120 s) for workers lost near its end: the
+    // tests that kill workers would wait for them too. 3 s unless a test says otherwise.
+    if !extra.contains(&"--linger-secs") {
+        args.extend(["--linger-secs", "3"].map(String::from));
+    }
     spawn_coevo(db.parent().expect("a directory"), "coordinator", &args)
 }
 

@@ -84,6 +84,36 @@ pub fn run(
         })
         .collect();
     let wire_bytes_mean = sample.iter().sum::<usize>() as f64 / sample.len().max(1) as f64;
+    // What checking a result against its job costs the coordinator (decoding the job it sent,
+    // developing its body, comparing tree, measures and weight count: `Dispatch::check_result`),
+    // per result, over the same jobs; it is inside `jobs_per_second` too.
+    let check = {
+        let wired: Vec<_> = batch
+            .iter()
+            .take(200)
+            .map(|b| {
+                let sent = coevo_proto::convert::encode_job(b.job);
+                let result = coevo_proto::convert::decode_result(
+                    coevo_proto::RESULT_FORMAT,
+                    &result_for(b.job),
+                )
+                .expect("a valid result");
+                (sent, result)
+            })
+            .collect();
+        let t = Instant::now();
+        for (sent, result) in &wired {
+            let job = coevo_proto::convert::decode_job(
+                coevo_proto::JOB_FORMAT,
+                &sent.json,
+                &sent.brain_rows,
+                &sent.brain,
+            )?;
+            coevo_common::evaluate::check_result(&job, result)
+                .map_err(|e| anyhow::anyhow!("a fake result does not answer its job: {e}"))?;
+        }
+        t.elapsed().as_secs_f64() * 1e6 / wired.len().max(1) as f64
+    };
     let (_, before_mb) = resident_mb();
 
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -100,6 +130,7 @@ pub fn run(
         listener,
         Some(token.clone()),
         None,
+        crate::dispatch::connection_limit::DEFAULT_MAX_CONNECTIONS,
         async move {
             let _ = stopped.await;
         },
@@ -222,6 +253,7 @@ pub fn run(
         "job_wire_bytes_mean": wire_bytes_mean,
         "seconds": seconds,
         "jobs_per_second": stored as f64 / seconds,
+        "check_result_us_per_job": check,
         "lease_latency_p50_ms": clients["lease_latency_p50_ms"],
         "lease_latency_p99_ms": clients["lease_latency_p99_ms"],
         "lease_latency_samples": clients["leases"],

@@ -252,6 +252,16 @@ pub struct ExecutionArgs {
     /// job_timeout_secs`).
     #[arg(long)]
     pub job_timeout_secs: Option<u64>,
+    /// With --listen: once the study is complete, how long (seconds) to keep answering
+    /// "study complete" to workers that may not have heard it (connected ones that have not,
+    /// and ones lost in the last 10 minutes that may come back) before exiting; it exits
+    /// as soon as every worker heard it (default 120; `[dispatch] linger_secs`).
+    #[arg(long, requires = "listen")]
+    pub linger_secs: Option<u64>,
+    /// With --listen: at most this many connections open at once; one more is closed at once
+    /// and logged (each worker holds one; default 4096; `[dispatch] max_connections`).
+    #[arg(long, requires = "listen")]
+    pub max_connections: Option<usize>,
     /// On SIGTERM or SIGINT: how long to wait for the jobs in flight before exiting, in
     /// seconds (default 60; `[dispatch] drain_timeout_secs`). A second signal exits at once.
     #[arg(long)]

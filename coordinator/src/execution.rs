@@ -87,6 +87,10 @@ pub struct DispatchFile {
     pub drain_timeout_secs: Option<u64>,
     /// A lease held this long is taken back as a failed attempt (s; default derived).
     pub job_timeout_secs: Option<u64>,
+    /// How long a finished study waits for workers that may not have heard it (s).
+    pub linger_secs: Option<u64>,
+    /// At most this many connections open at once.
+    pub max_connections: Option<usize>,
 }
 
 impl DispatchFile {
@@ -115,6 +119,8 @@ impl DispatchFile {
         args.poison_wait_secs = args.poison_wait_secs.or(self.poison_wait_secs);
         args.drain_timeout_secs = args.drain_timeout_secs.or(self.drain_timeout_secs);
         args.job_timeout_secs = args.job_timeout_secs.or(self.job_timeout_secs);
+        args.linger_secs = args.linger_secs.or(self.linger_secs);
+        args.max_connections = args.max_connections.or(self.max_connections);
     }
 }
 
@@ -127,6 +133,8 @@ pub struct ServerConfig {
     pub token: Option<String>,
     /// Serve over TLS with this identity.
     pub tls: Option<TlsIdentity>,
+    /// At most this many connections open at once (`--max-connections`).
+    pub max_connections: usize,
 }
 
 /// Everything an experiment command needs to execute, validated.
@@ -184,6 +192,7 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
                     .map_or(defaults.poison.wait, Duration::from_secs),
             },
             job_timeout: a.job_timeout_secs.map(Duration::from_secs),
+            linger: a.linger_secs.map_or(defaults.linger, Duration::from_secs),
         };
         dispatch.validate().map_err(ExecutionError::Setting)?;
         let drain = a.drain_timeout_secs.unwrap_or(60);
@@ -237,7 +246,20 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
                     }
                     _ => None,
                 };
-                Some(ServerConfig { listen, token, tls })
+                let max_connections = a
+                    .max_connections
+                    .unwrap_or(crate::dispatch::connection_limit::DEFAULT_MAX_CONNECTIONS);
+                if !(1..=1_000_000).contains(&max_connections) {
+                    return Err(ExecutionError::Setting(format!(
+                        "max_connections = {max_connections} must be in 1..=1000000"
+                    )));
+                }
+                Some(ServerConfig {
+                    listen,
+                    token,
+                    tls,
+                    max_connections,
+                })
             }
         };
         let local_threads = match &server {
@@ -455,10 +477,19 @@ pub fn run(
     let serving = {
         let (dispatch, stop, server_error) = (dispatch.clone(), stop.clone(), server_error.clone());
         let (token, tls) = (server.token.clone(), server.tls.clone());
+        let max_connections = server.max_connections;
         runtime.spawn(async move {
-            let served = service::serve(dispatch.clone(), listener, token, tls, async move {
+            let stopped = async move {
                 let _ = server_stopped.await;
-            })
+            };
+            let served = service::serve(
+                dispatch.clone(),
+                listener,
+                token,
+                tls,
+                max_connections,
+                stopped,
+            )
             .await;
             if !stop.is_stopped() {
                 let why = match served {
@@ -475,22 +506,41 @@ pub fn run(
     let summary = driver::drive(store, &evaluator, progress);
     if matches!(&summary, Ok(s) if !s.interrupted) {
         // The study is done: the workers' next fetch or heartbeat says so, and they exit
-        // (and deregister). Serve a little longer so they hear it: until every worker left,
-        // but at least 2 s (a worker reconnecting now hears it too; a restarted coordinator
-        // of a finished study sends the workers that come back home) and at most two
-        // heartbeats and a long poll (never waiting for a worker kept with --stay).
+        // (and deregister). Serve a little longer so they hear it: at least 2 s (a worker
+        // reconnecting now hears it too), then for as long as some worker may not have heard
+        // it (connected and not yet told, or lost without a goodbye in the last 10 minutes:
+        // it may be reconnecting through a partition), at most `linger` (`--linger-secs`);
+        // a worker kept with --stay is not waited for, and a signal ends the wait. A
+        // restarted coordinator of a finished study tells the workers that come back later.
         dispatch.complete_study();
-        let linger =
-            (config.dispatch.heartbeat_interval * 2 + Duration::from_secs(3)).max(MIN_LINGER);
-        let dispatch = dispatch.clone();
+        let linger = config.dispatch.linger.max(MIN_LINGER);
+        let (dispatch, stop) = (dispatch.clone(), stop.clone());
+        let quiet = config.quiet;
         runtime.block_on(async move {
             let start = tokio::time::Instant::now();
+            let mut said = false;
             loop {
                 let waited = start.elapsed();
-                if waited >= linger
-                    || (waited >= MIN_LINGER && dispatch.status().workers.is_empty())
-                {
+                if waited >= linger || stop.is_stopped() {
                     break;
+                }
+                if waited >= MIN_LINGER {
+                    let awaited = dispatch.awaited_workers();
+                    if awaited.is_empty() {
+                        break;
+                    }
+                    if !said {
+                        said = true;
+                        let secs = linger.saturating_sub(waited).as_secs();
+                        tracing::info!(workers = ?awaited, "the study is complete: waiting up to {secs} s for workers that may not have heard it (--linger-secs)");
+                        if !quiet {
+                            eprintln!(
+                                "the study is complete: waiting up to {secs} s for {} worker(s) that may not have heard it ({}; --linger-secs; Ctrl-C ends the wait)",
+                                awaited.len(),
+                                awaited.join(", ")
+                            );
+                        }
+                    }
                 }
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }

@@ -269,12 +269,13 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 let f = |k: &str| report[k].as_f64().unwrap_or(f64::NAN);
                 println!(
-                    "{} jobs through {} workers x {} slots in {:.2} s: {:.0} jobs/s; lease latency p50 {:.2} ms, p99 {:.2} ms; {:.0} heartbeats/s; coordinator memory {:.0} MB before the batch, peak {:.0} MB",
+                    "{} jobs through {} workers x {} slots in {:.2} s: {:.0} jobs/s (checking a result against its job: {:.0} us); lease latency p50 {:.2} ms, p99 {:.2} ms; {:.0} heartbeats/s; coordinator memory {:.0} MB before the batch, peak {:.0} MB",
                     report["jobs"],
                     report["workers_connected"],
                     slots,
                     f("seconds"),
                     f("jobs_per_second"),
+                    f("check_result_us_per_job"),
                     f("lease_latency_p50_ms"),
                     f("lease_latency_p99_ms"),
                     f("heartbeats_per_second"),

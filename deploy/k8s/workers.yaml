@@ -2,6 +2,11 @@
 # `kubectl patch job coevo-worker -p '{"spec":{"parallelism":N}}'`); each exits 0 when the
 # coordinator says the study is complete, and the Job then ends Completed with the
 # coordinator. A pod that fails, or is drained before the end (exit 75), is started again.
+# A pod that missed the end (cut off from the coordinator when the study completed, and the
+# finished coordinator's wait for it, --linger-secs, ran out) leaves once the coordinator has
+# been unreachable for 15 minutes, and succeeds (exit 0), so the Job completes instead of
+# restarting it for ever; a coordinator pod that is replaced comes back well within that.
+# (Should the coordinator be down for longer, the workers leave: apply this file again.)
 # Without --threads a worker runs one slot per CPU of its limit (cgroup cpu.max); requests
 # equal limits, so the slots are the CPUs it gets.
 # The grace period is longer than the drain timeout, so a stopped pod finishes its jobs.
@@ -39,6 +44,10 @@ spec:
             # so the Job replaces it: only the study's end makes a pod succeed.
             - --exit-code-on-stop
             - "75"
+            - --coordinator-gone-secs
+            - "900"
+            - --exit-code-on-gone
+            - "0"
           ports:
             - containerPort: 50052
               name: health

@@ -58,6 +58,11 @@ struct Args {
     /// that is gone), instead of retrying for ever. Ignored with --stay.
     #[arg(long, default_value_t = 600)]
     coordinator_gone_secs: u64,
+    /// The exit status when it leaves because its coordinator has been unreachable for
+    /// --coordinator-gone-secs (default 6). The Kubernetes worker Job uses 0: a pod that missed
+    /// the study's end succeeds, so the Job completes instead of restarting it for ever.
+    #[arg(long, default_value_t = 6)]
+    exit_code_on_gone: u8,
     /// Log lines (stderr) as plain text or as one JSON object per line, for log shippers.
     #[arg(long, default_value = "text", value_parser = ["text", "json"])]
     log_format: String,
@@ -82,6 +87,7 @@ fn main() {
     } else {
         logs.init();
     }
+    let exit_code_on_gone = i32::from(args.exit_code_on_gone);
     if let Err(e) = main_inner(args) {
         if json {
             tracing::error!("{e:#}");
@@ -92,7 +98,7 @@ fn main() {
             Some(WorkerError::Unauthenticated(_)) => 3,
             Some(WorkerError::Refused(_)) => 4,
             Some(WorkerError::TlsMismatch(_)) => 5,
-            Some(WorkerError::CoordinatorGone { .. }) => 6,
+            Some(WorkerError::CoordinatorGone { .. }) => exit_code_on_gone,
             _ => 1,
         };
         std::process::exit(code);

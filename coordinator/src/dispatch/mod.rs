@@ -1,14 +1,16 @@
 //! Dispatch: the [`queue`] of jobs with leases and the [`registry`] of workers behind one
 //! mutex, shared by the gRPC [`service`], the coordinator's own evaluation threads and the
 //! evaluator (crate::evaluator::QueueEvaluator) that hands the driver's batches over. Failures
-//! are data ([`JobFailure`]): only failures somebody reports count toward a job's poison
-//! limit; leases lost to the network, to a worker that left or to a stall go back to the queue
-//! without counting. The reaper ([`Dispatch::reap`]) measures its own lag: after the
+//! are data ([`JobFailure`]): failures somebody reports, deadlines missed, and workers lost
+//! while holding a job (a crash, taken back if the same process returns) count toward a
+//! job's poison limit; leases lost to the network, to a worker that said goodbye or to a
+//! stall go back to the queue without counting. The reaper ([`Dispatch::reap`]) measures its own lag: after the
 //! coordinator itself was paused, every worker gets a grace period before anyone is reaped.
 //!
 //! Critical sections are short and never await.
 
 pub mod auth;
+pub mod connection_limit;
 pub mod queue;
 pub mod registry;
 pub mod service;
@@ -42,6 +44,9 @@ pub struct DispatchConfig {
     /// derived, [`queue::JobQueue::deadline`]: 20 times the slowest result so far, at least
     /// 10 minutes).
     pub job_timeout: Option<Duration>,
+    /// How long a finished study's coordinator keeps answering "study complete" for workers
+    /// that may not have heard it yet ([`Dispatch::awaited_workers`]) before it exits.
+    pub linger: Duration,
 }
 
 impl Default for DispatchConfig {
@@ -56,6 +61,7 @@ impl Default for DispatchConfig {
                 wait: Duration::from_secs(120),
             },
             job_timeout: None,
+            linger: Duration::from_secs(120),
         }
     }
 }
@@ -88,6 +94,12 @@ impl DispatchConfig {
             return Err(format!(
                 "job_timeout_secs = {} must be in 1..=2592000",
                 t.as_secs()
+            ));
+        }
+        if self.linger > Duration::from_secs(86_400) {
+            return Err(format!(
+                "linger_secs = {} must be at most 86400",
+                self.linger.as_secs()
             ));
         }
         if !(1..=100).contains(&self.poison.crashes) {
@@ -352,6 +364,25 @@ impl Dispatch {
     /// Whether the study is done (see [`Dispatch::complete_study`]).
     pub fn study_complete(&self) -> bool {
         self.lock().complete
+    }
+
+    /// Whether the study is done, as an answer to `worker` (who is then known to have been
+    /// told: see [`Dispatch::awaited_workers`]).
+    pub fn tell_complete(&self, worker: &str) -> bool {
+        let mut g = self.lock();
+        if g.complete {
+            g.registry.tell_complete(worker, Instant::now());
+        }
+        g.complete
+    }
+
+    /// The remote workers a finished study still waits for before its coordinator exits:
+    /// those connected that may not have heard the end (told, and still calling two
+    /// heartbeats later, is a worker kept with `--stay`), and those lost without a goodbye
+    /// in the last 10 minutes, which may come back to hear it.
+    pub fn awaited_workers(&self) -> Vec<WorkerId> {
+        let heard = 2 * self.config.heartbeat_interval;
+        self.lock().registry.awaited(Instant::now(), heard)
     }
 
     /// Whether leasing stopped.
@@ -715,7 +746,7 @@ impl Dispatch {
         let dead = g.registry.silent(now, timeout);
         for id in &dead {
             let who = g.registry.describe(id);
-            g.registry.remove(id);
+            g.registry.lose(id, now);
             let active = Self::active(&g.registry);
             let active: Vec<&str> = active.iter().map(String::as_str).collect();
             let back = g.queue.lost(id, self.config.poison, &active, now);
@@ -731,6 +762,7 @@ impl Dispatch {
                 }
             }
         }
+        g.registry.prune(now);
         let expired = g.queue.expire(now);
         let deadline = g.queue.deadline(self.config.job_timeout);
         let Inner {

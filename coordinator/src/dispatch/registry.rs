@@ -1,6 +1,7 @@
 //! The worker registry: who is connected, with how many slots, when each was last heard
-//! from, whether it drains, what it completed. Pure state with time passed in; the reaper in
-//! [`super::Dispatch::reap`] decides with it who is lost.
+//! from, whether it drains, what it completed, whether it heard that the study is complete;
+//! and who was lost without saying goodbye (they may come back). Pure state with time passed
+//! in; the reaper in [`super::Dispatch::reap`] decides with it who is lost.
 
 use super::queue::WorkerId;
 use std::collections::BTreeMap;
@@ -22,6 +23,10 @@ pub struct WorkerEntry {
     pub draining: bool,
     /// Results it delivered that were accepted.
     pub completed: u64,
+    /// The process it names itself by (empty: none).
+    pub instance: String,
+    /// When it was first answered that the study is complete.
+    pub told_complete: Option<Instant>,
 }
 
 /// A worker as the progress display shows it.
@@ -47,7 +52,30 @@ pub struct WorkerRegistry {
     /// process that registers again (it was thought lost, or the coordinator forgot it) is
     /// the same worker: the poison rule counts processes, not registrations.
     instances: std::collections::HashMap<String, WorkerId>,
+    /// Workers lost without a goodbye (silent past the lease timeout), with when and their
+    /// instance: they may come back, and a finished study waits a while for them to hear
+    /// that it is. Forgotten after [`FORGET_LOST`], with their instance.
+    lost: BTreeMap<WorkerId, LostWorker>,
 }
+
+/// A worker lost without a goodbye.
+#[derive(Debug, Clone)]
+struct LostWorker {
+    at: Instant,
+    name: String,
+    instance: String,
+}
+
+/// How long a worker lost without a goodbye is remembered (its instance, so that the same
+/// process coming back gets its id back; its place among the workers a finished study waits
+/// for). A process cut off for longer is, for the poison rule, a new worker; the map of
+/// instances stays as small as the workers of the last hour.
+pub const FORGET_LOST: Duration = Duration::from_secs(3600);
+
+/// A worker lost this recently may still come back to hear that the study is complete: a
+/// worker leaves by itself once its coordinator has been unreachable for
+/// `--coordinator-gone-secs`, 600 s by default.
+pub const MAY_RETURN: Duration = Duration::from_secs(600);
 
 impl WorkerRegistry {
     /// An empty registry whose ids start with `w<prefix>-` (the coordinator process's epoch,
@@ -58,6 +86,7 @@ impl WorkerRegistry {
             prefix,
             next: 0,
             instances: std::collections::HashMap::new(),
+            lost: BTreeMap::new(),
         }
     }
 
@@ -82,6 +111,20 @@ impl WorkerRegistry {
         if !instance.is_empty() {
             self.instances.insert(instance.to_string(), id.clone());
         }
+        // Not lost any more; and a new process under the name of a lost one (the same host
+        // or pod, restarted) replaces it: the lost one is not waited for.
+        let replaced: Vec<(WorkerId, String)> = self
+            .lost
+            .iter()
+            .filter(|(lost_id, lost)| **lost_id == id || (!again && lost.name == name))
+            .map(|(lost_id, lost)| (lost_id.clone(), lost.instance.clone()))
+            .collect();
+        for (lost_id, lost_instance) in replaced {
+            self.lost.remove(&lost_id);
+            if lost_id != id {
+                self.forget_instance(&lost_instance, &lost_id);
+            }
+        }
         let completed = self.workers.get(&id).map_or(0, |w| w.completed);
         self.workers.insert(
             id.clone(),
@@ -91,6 +134,8 @@ impl WorkerRegistry {
                 last_seen: now,
                 draining: false,
                 completed,
+                instance: instance.to_string(),
+                told_complete: None,
             },
         );
         (id, again)
@@ -106,6 +151,8 @@ impl WorkerRegistry {
                 last_seen: now,
                 draining: false,
                 completed: 0,
+                instance: String::new(),
+                told_complete: None,
             },
         );
     }
@@ -135,9 +182,79 @@ impl WorkerRegistry {
         }
     }
 
-    /// Removes `id`.
+    /// `id` said goodbye: it is forgotten, with its instance (a process that deregistered
+    /// does not come back under it).
     pub fn remove(&mut self, id: &str) -> Option<WorkerEntry> {
-        self.workers.remove(id)
+        let w = self.workers.remove(id)?;
+        self.forget_instance(&w.instance, id);
+        Some(w)
+    }
+
+    /// `id` went silent at `now`: it is remembered as lost (see [`FORGET_LOST`]).
+    pub fn lose(&mut self, id: &str, now: Instant) -> Option<WorkerEntry> {
+        let w = self.workers.remove(id)?;
+        self.lost.insert(
+            id.to_string(),
+            LostWorker {
+                at: now,
+                name: w.name.clone(),
+                instance: w.instance.clone(),
+            },
+        );
+        Some(w)
+    }
+
+    fn forget_instance(&mut self, instance: &str, id: &str) {
+        if !instance.is_empty() && self.instances.get(instance).is_some_and(|i| i == id) {
+            self.instances.remove(instance);
+        }
+    }
+
+    /// Forgets the workers lost more than [`FORGET_LOST`] before `now`, and their instances.
+    pub fn prune(&mut self, now: Instant) {
+        let old: Vec<(WorkerId, String)> = self
+            .lost
+            .iter()
+            .filter(|(_, lost)| now.saturating_duration_since(lost.at) > FORGET_LOST)
+            .map(|(id, lost)| (id.clone(), lost.instance.clone()))
+            .collect();
+        for (id, instance) in old {
+            self.lost.remove(&id);
+            self.forget_instance(&instance, &id);
+        }
+    }
+
+    /// How many instances are remembered (for tests: the map stays bounded).
+    pub fn instances_known(&self) -> usize {
+        self.instances.len()
+    }
+
+    /// `id` was answered at `now` that the study is complete (the first time counts).
+    pub fn tell_complete(&mut self, id: &str, now: Instant) {
+        if let Some(w) = self.workers.get_mut(id) {
+            w.told_complete.get_or_insert(now);
+        }
+    }
+
+    /// The remote workers a finished study still waits for at `now`: every connected one,
+    /// except those still calling `heard` after they were first told (they stay, as `--stay`
+    /// says: a worker that heard the end says goodbye at once, and one whose answer was lost
+    /// calls again and is told again), and every one lost without a goodbye within
+    /// [`MAY_RETURN`].
+    pub fn awaited(&self, now: Instant, heard: Duration) -> Vec<WorkerId> {
+        let connected = self.workers.iter().filter(|(id, w)| {
+            id.as_str() != LOCAL_WORKER
+                && w.told_complete
+                    .is_none_or(|t| w.last_seen.saturating_duration_since(t) < heard)
+        });
+        let lost = self
+            .lost
+            .iter()
+            .filter(|(_, lost)| now.saturating_duration_since(lost.at) <= MAY_RETURN);
+        connected
+            .map(|(id, _)| id.clone())
+            .chain(lost.map(|(id, _)| id.clone()))
+            .collect()
     }
 
     /// The remote workers not heard from for longer than `timeout` at `now`.
@@ -198,12 +315,77 @@ mod tests {
         assert_eq!(r.describe(&a), "alpha (w7-1)");
         assert_eq!(r.describe("w9-9"), "w9-9");
         // The same process registering again is the same worker; another process is not.
-        r.remove(&a);
+        r.lose(&a, t0);
         assert_eq!(r.register("alpha", 2, "alpha/10/1", t0), (a.clone(), true));
         assert_eq!(
             r.register("alpha", 2, "alpha/11/2", t0),
             ("w7-3".to_string(), false)
         );
         assert!(!r.register("beta", 1, "", t0).1);
+    }
+
+    #[test]
+    fn a_goodbye_forgets_the_instance_and_the_lost_are_forgotten_after_an_hour() {
+        let t0 = Instant::now();
+        let mut r = WorkerRegistry::new(1);
+        let (a, _) = r.register("a", 1, "a/1/1", t0);
+        let (b, _) = r.register("b", 1, "b/1/1", t0);
+        assert_eq!(r.instances_known(), 2);
+        // A goodbye: the same instance later is a new worker.
+        r.remove(&a);
+        assert_eq!(r.instances_known(), 1);
+        assert_eq!(r.register("a", 1, "a/1/1", t0).0, "w1-3");
+        // Lost: remembered for an hour, then forgotten with its instance.
+        r.lose(&b, t0);
+        r.prune(t0 + FORGET_LOST);
+        assert_eq!(r.instances_known(), 2);
+        r.prune(t0 + FORGET_LOST + S);
+        assert_eq!(r.instances_known(), 1);
+        assert_eq!(r.register("b", 1, "b/1/1", t0 + FORGET_LOST + S).0, "w1-4");
+        // Thousands of workers lost over a long study leave nothing behind.
+        for i in 0..5000 {
+            let (id, _) = r.register(&format!("x{i}"), 1, &format!("x/{i}/1"), t0);
+            r.lose(&id, t0);
+        }
+        assert_eq!(r.instances_known(), 5002);
+        r.prune(t0 + 2 * FORGET_LOST);
+        assert_eq!(r.instances_known(), 2);
+    }
+
+    #[test]
+    fn a_finished_study_waits_for_who_has_not_heard_and_for_the_recently_lost() {
+        let t0 = Instant::now();
+        let heard = 2 * S;
+        let mut r = WorkerRegistry::new(1);
+        r.register_local(2, t0);
+        let (a, _) = r.register("a", 1, "a/1/1", t0);
+        let (b, _) = r.register("b", 1, "b/1/1", t0);
+        let (c, _) = r.register("c", 1, "c/1/1", t0);
+        // The local threads are never waited for.
+        assert_eq!(r.awaited(t0, heard), vec![a.clone(), b.clone(), c.clone()]);
+        // a heard the end and says goodbye; b heard it and stays (it keeps calling); c was
+        // lost before the end.
+        r.tell_complete(&a, t0);
+        r.remove(&a);
+        r.tell_complete(&b, t0);
+        r.lose(&c, t0);
+        // b was told once: its answer may have been lost, so it is still waited for ...
+        assert_eq!(r.awaited(t0 + S, heard), vec![b.clone(), c.clone()]);
+        // ... until it is still calling `heard` after it was told (it stays, by choice).
+        r.tell_complete(&b, t0 + heard);
+        r.touch(&b, t0 + heard);
+        assert_eq!(r.awaited(t0 + heard, heard), vec![c.clone()]);
+        // A worker lost long ago has left by itself: nobody is waited for.
+        assert!(r.awaited(t0 + MAY_RETURN + S, heard).is_empty());
+        // One told once, then lost, may not have heard: waited for.
+        let (d, _) = r.register("d", 1, "d/1/1", t0);
+        r.tell_complete(&d, t0);
+        r.lose(&d, t0 + S);
+        assert_eq!(r.awaited(t0 + 2 * S, heard), vec![c.clone(), d.clone()]);
+        // A new process under c's name (its host, restarted) replaces it: the new one is
+        // waited for (connected, not told yet), c no more.
+        let (e, again) = r.register("c", 1, "c/2/9", t0 + 2 * S);
+        assert!(!again);
+        assert_eq!(r.awaited(t0 + 2 * S, heard), vec![e, d]);
     }
 }

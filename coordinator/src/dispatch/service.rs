@@ -119,7 +119,7 @@ impl CoordinatorService {
                 (r.free_slots as usize).min(MAX_JOBS_PER_ANSWER),
             )?;
             let now = Instant::now();
-            let study_complete = self.dispatch.study_complete();
+            let study_complete = self.dispatch.tell_complete(&r.worker_id);
             if !jobs.is_empty() || now >= deadline || study_complete {
                 let job_deadline = self.dispatch.worker_deadline().as_millis() as u64;
                 return Ok(Response::new(FetchJobsResponse {
@@ -242,7 +242,7 @@ impl CoordinatorService {
             self.dispatch
                 .heartbeat(&r.worker_id, draining, &r.running_jobs, &r.delivering_jobs)?;
         Ok(Response::new(HeartbeatResponse {
-            study_complete: self.dispatch.study_complete(),
+            study_complete: self.dispatch.tell_complete(&r.worker_id),
             drop_jobs,
         }))
     }
@@ -325,13 +325,14 @@ pub fn check_tls(id: &TlsIdentity) -> Result<(), tonic::transport::Error> {
         .map(|_| ())
 }
 
-/// Serves the coordinator on `listener` (over TLS with `tls`) until `shutdown` resolves; also
-/// runs the reaper.
+/// Serves the coordinator on `listener` (over TLS with `tls`, at most `max_connections`
+/// connections open at once) until `shutdown` resolves; also runs the reaper.
 pub async fn serve(
     dispatch: Arc<Dispatch>,
     listener: tokio::net::TcpListener,
     token: Option<String>,
     tls: Option<TlsIdentity>,
+    max_connections: usize,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), tonic::transport::Error> {
     let reaper = {
@@ -366,12 +367,13 @@ pub async fn serve(
         .set_service_status("", tonic_health::ServingStatus::Serving)
         .await;
     // HTTP/2 keepalive pings find dead connections (a worker's host gone without a FIN), and
-    // a request may take at most the longest long poll plus a margin. (No per-connection
-    // call limit: `coevo bench-dispatch` multiplexes a thousand fake workers on one.)
+    // a request may take at most the longest long poll plus a margin. Connections are
+    // limited in number (`super::connection_limit`, which also sets TCP keepalive); there is
+    // no per-connection call limit: `coevo bench-dispatch` multiplexes a thousand fake
+    // workers on one.
     let mut builder = tonic::transport::Server::builder()
         .http2_keepalive_interval(Some(Duration::from_secs(20)))
         .http2_keepalive_timeout(Some(Duration::from_secs(20)))
-        .tcp_keepalive(Some(Duration::from_secs(60)))
         .timeout(MAX_WAIT + Duration::from_secs(30));
     if let Some(id) = tls {
         builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(
@@ -382,7 +384,7 @@ pub async fn serve(
         .add_service(service)
         .add_service(health_service)
         .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener),
+            super::connection_limit::LimitedIncoming::new(listener, max_connections),
             shutdown,
         )
         .await;

@@ -527,6 +527,10 @@ fn bench_dispatch_drives_fake_workers_in_another_process_and_reports_its_figures
     assert!(sent > 100.0 && sent < 20_000.0, "{r}");
     let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("{k} missing: {r}"));
     assert!(f("jobs_per_second") > 0.0);
+    // Checking a result against its job is measured, and is a part of a job's time (on the
+    // coordinator's 2 runtime threads, at most twice the time between two results).
+    let check = f("check_result_us_per_job");
+    assert!(check > 0.0 && check < 2e6 / f("jobs_per_second"), "{r}");
     assert!(f("lease_latency_p50_ms") >= 0.0);
     assert!(f("lease_latency_p99_ms") >= f("lease_latency_p50_ms"));
     assert!(f("heartbeats_per_second") > 0.0, "{r}");

@@ -81,6 +81,7 @@ fn fast() -> DispatchConfig {
             wait: Duration::ZERO,
         },
         job_timeout: None,
+        linger: Duration::from_secs(1),
     }
 }
 
@@ -306,6 +307,7 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
         listen: addr,
         token: Some("t".into()),
         tls: None,
+        max_connections: 16,
     });
     let path = dir.path().join("executed.sqlite");
     // The shutdown future: a real gRPC client registers, takes a job and delivers its result

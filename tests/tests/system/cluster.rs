@@ -1,7 +1,8 @@
 //! What a long study on shared machines meets sooner or later, as real processes on loopback
 //! (fake workers speak the protocol with a raw client): a second coordinator started on a
 //! database in use, a job that hangs on a live worker, a job that kills every worker it is
-//! handed to, a broken worker alone.
+//! handed to, a broken worker alone, a worker back from a partition, a worker cut off when the
+//! study completes.
 
 use coevo_proto::v1::{Failure, HeartbeatRequest, ReportResultRequest, report_result_request};
 use coevo_tests::raw_client::FakeWorker;
@@ -264,9 +265,118 @@ async fn a_broken_worker_alone_gives_up_nothing_once_a_healthy_worker_joins() {
     );
 }
 
+/// A worker thought lost that comes back (a partition healed: the same process registers
+/// again) did not crash: the crash counted against it on the job it held is taken back. Here
+/// two crashes make a job poison (`--poison-crashes 2`): job J is held by A, lost with A (cut
+/// off), then held by B and lost with B; A came back in between, so J counts one crash, not
+/// two, is not given up, and the study's results are the local run's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_back_from_a_partition_takes_back_the_crash_counted_against_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("back.sqlite");
+    let port = free_port();
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--poison-crashes", "2"]);
+    let lost = |n: usize| {
+        log_of(dir.path(), "coordinator")
+            .matches("worker lost")
+            .count()
+            >= n
+    };
+    let mut a = FakeWorker::join(port, "s3cret", "a", 1).await;
+    let job = a.fetch_exactly(1).await[0].job_id;
+    // A is cut off: lost with J (J's first crash).
+    assert!(wait_until(LONG, || lost(1)), "A was never lost");
+    // B takes J (lost work goes first) and is lost with it in turn ...
+    let mut b = FakeWorker::join(port, "s3cret", "b", 1).await;
+    assert_eq!(b.fetch_exactly(1).await[0].job_id, job);
+    // ... but before that, A's partition heals: the same process registers again, and the
+    // crash counted against it is taken back.
+    let back = FakeWorker::join(port, "s3cret", "a", 1).await;
+    assert_eq!(back.id, a.id, "the same process gets its id back");
+    assert!(
+        wait_until(LONG, || log_of(dir.path(), "coordinator")
+            .contains("is back (the same process)")),
+        "{}",
+        log_of(dir.path(), "coordinator")
+    );
+    // B is lost with J: J's only crash now (without the retraction: its second, poison).
+    assert!(wait_until(LONG, || lost(2)), "B was never lost");
+    let mut worker = start_worker(port, &token);
+    let status = wait_exit(&mut coordinator, LONG).expect("the study ends");
+    let log = log_of(dir.path(), "coordinator");
+    assert!(status.success(), "{log}");
+    assert!(!log.contains("poison"), "{log}");
+    wait_exit(&mut worker, Duration::from_secs(30)).expect("the worker exits");
+    assert_eq!(export(&db), reference, "{log}");
+}
+
+/// A worker cut off when the study completes (lost: silent past the lease timeout) still hears
+/// it: the finished coordinator keeps answering for up to `--linger-secs` while a worker lost
+/// in the last 10 minutes may come back (it used to leave after 2 heartbeats + 3 s), and it
+/// exits as soon as that worker has heard the end and said goodbye.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_finished_coordinator_waits_for_a_worker_cut_off_at_its_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = local_reference();
+    let token = token_file(dir.path(), "s3cret");
+    let db = dir.path().join("linger.sqlite");
+    let port = free_port();
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--linger-secs", "60"]);
+    // A worker that registers, then is cut off: lost before any job is done (nobody else is
+    // there to do them yet).
+    let cut_off = FakeWorker::join(port, "s3cret", "cut-off", 1).await;
+    assert!(
+        wait_until(LONG, || log_of(dir.path(), "coordinator")
+            .contains("worker lost")),
+        "the silent worker was never lost: {}",
+        log_of(dir.path(), "coordinator")
+    );
+    // A healthy worker does the study; it hears the end and exits.
+    let mut worker = start_worker(port, &token);
+    let status = wait_exit(&mut worker, LONG).expect("the worker exits when the study ends");
+    assert!(status.success(), "{status:?}");
+    let ended = std::time::Instant::now();
+    // The coordinator is still there, well past the old 2 heartbeats + 3 s.
+    tokio::time::sleep(Duration::from_secs(8)).await;
+    assert!(
+        coordinator.try_wait().unwrap().is_none(),
+        "the finished coordinator did not wait for the worker that was cut off: {}",
+        log_of(dir.path(), "coordinator")
+    );
+    // The cut-off worker is back (the same process registers again): it is told at once.
+    let mut back = FakeWorker::join(port, "s3cret", "cut-off", 1).await;
+    assert_eq!(back.id, cut_off.id, "the same process gets its id back");
+    let answer = back.fetch(1, 5000).await.expect("a fetch");
+    assert!(
+        answer.study_complete && answer.jobs.is_empty(),
+        "{answer:?}"
+    );
+    back.client
+        .deregister(coevo_proto::v1::DeregisterRequest {
+            worker_id: back.id.clone(),
+        })
+        .await
+        .expect("a goodbye");
+    // Everyone heard it: the coordinator exits now, not at the end of its 60 s.
+    let status =
+        wait_exit(&mut coordinator, Duration::from_secs(30)).expect("the coordinator exits");
+    assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
+    assert!(
+        ended.elapsed() < Duration::from_secs(30),
+        "the coordinator waited {:?} after everyone heard the end",
+        ended.elapsed()
+    );
+    assert_eq!(export(&db), reference);
+}
+
 /// A worker whose coordinator is gone (here killed mid-study; the same as a study that ended
-/// while the worker was cut off) leaves with status 6 once it has been unreachable for
-/// `--coordinator-gone-secs`, instead of retrying for ever; with `--stay` it keeps waiting.
+/// while the worker was cut off) leaves with status 6 (or `--exit-code-on-gone`) once it has
+/// been unreachable for `--coordinator-gone-secs`, instead of retrying for ever; with `--stay`
+/// it keeps waiting.
 #[test]
 fn a_worker_leaves_when_its_coordinator_has_been_unreachable_for_the_configured_time() {
     let dir = tempfile::tempdir().unwrap();
@@ -277,6 +387,15 @@ fn a_worker_leaves_when_its_coordinator_has_been_unreachable_for_the_configured_
     let url = format!("http://127.0.0.1:{port}");
     let gone = ["--coordinator-gone-secs", "3"];
     let mut leaves = start_worker_with(dir.path(), "leaves", &url, &token, 1, &gone);
+    // As the Kubernetes worker Job runs it: leaving is a success, so the Job completes.
+    let mut succeeds = start_worker_with(
+        dir.path(),
+        "succeeds",
+        &url,
+        &token,
+        1,
+        &[gone[0], gone[1], "--exit-code-on-gone", "0"],
+    );
     let mut stays = start_worker_with(
         dir.path(),
         "stays",
@@ -302,6 +421,9 @@ fn a_worker_leaves_when_its_coordinator_has_been_unreachable_for_the_configured_
         "{}",
         log_of(dir.path(), "leaves")
     );
+    let status = wait_exit(&mut succeeds, Duration::from_secs(30)).expect("it leaves too");
+    assert_eq!(status.code(), Some(0), "{}", log_of(dir.path(), "succeeds"));
+    assert!(log_of(dir.path(), "succeeds").contains("has been unreachable for"));
     assert!(
         stays.try_wait().unwrap().is_none(),
         "the --stay worker left"

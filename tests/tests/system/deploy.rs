@@ -280,6 +280,23 @@ fn kubernetes_manifests_match_the_binaries_and_the_image() {
         Some("75"),
         "a drained worker pod fails, so the work-queue Job replaces it"
     );
+    // A pod that missed the study's end (cut off when it completed) succeeds once the
+    // coordinator has been gone long enough, so the Job completes instead of restarting it
+    // for ever; long enough that a coordinator pod being replaced is not taken for gone.
+    // (deploy/test-containers.sh runs a worker container with these arguments.)
+    assert_eq!(
+        flag_value(&argv, "--exit-code-on-gone"),
+        Some("0"),
+        "a worker that missed the end must succeed, or the Job never completes"
+    );
+    let gone: u64 = flag_value(&argv, "--coordinator-gone-secs")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        gone >= 600,
+        "a replaced coordinator pod (volume attach, image pull) may take minutes: {gone} s"
+    );
     let target = flag_value(&argv, "--coordinator").unwrap();
     assert_eq!(
         target,
