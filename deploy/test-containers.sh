@@ -152,7 +152,7 @@ ok "the workers reconnected"
 # A pod of the Kubernetes worker Job that misses the end would, without --exit-code-on-gone 0,
 # fail once its coordinator is gone and be restarted for ever (the Job never completing). Run
 # a worker container exactly as deploy/k8s/workers.yaml runs it (the Service's name resolved
-# to the coordinator container, --coordinator-gone-secs shortened from its 900 s), cut it off,
+# to the coordinator container, --coordinator-gone-secs shortened from its 1800 s), cut it off,
 # and check that it leaves with status 0: under the manifest's restartPolicy OnFailure the pod
 # Succeeded, and a work-queue Job completes once its pods have.
 step "a pod of deploy/k8s/workers.yaml cut off from the coordinator leaves and succeeds (exit 0): the Job completes"
@@ -169,6 +169,8 @@ docker run -d --name "${P}_k8s" --network "${P}_coevo" --add-host "$k8s_host:$ci
   -v "$TMP/token:/secrets/token:ro" -e RUST_LOG=info "$COEVO_IMAGE" "${k8s_args[@]}" >/dev/null
 w4=${P}_k8s
 wait_for 60 "the Kubernetes worker to register" has "$w4" " registered"
+w4_id=$(logs "$w4" | grep -o 'worker_id=[^ ]*' | head -1 | cut -d= -f2)
+[ -n "$w4_id" ] || fail "the Kubernetes worker's log does not name its worker id"
 docker network disconnect "${P}_coevo" "$w4"
 wait_for 90 "the cut-off Kubernetes worker to leave" exited "$w4"
 code=$(docker inspect -f '{{.State.ExitCode}}' "$w4")
@@ -178,8 +180,9 @@ ok "exit 0 after 8 s cut off ($(logs "$w4" | grep -o 'has been unreachable for [
 
 wait_for 600 "the study to finish" exited "$(coordinator)"
 same_as_local study
-has "$(coordinator)" "may not have heard it" || fail "the finished coordinator did not wait for the worker that was cut off"
-ok "the finished coordinator waited (--linger-secs $COEVO_LINGER_SECS) for the worker lost near the end: $(logs "$(coordinator)" | grep -o 'waiting up to [0-9]* s for [0-9]* worker(s)' | head -1)"
+logs "$(coordinator)" | grep "may not have heard it" | grep -q -- "$w4_id" \
+  || fail "the finished coordinator did not wait for the worker that was cut off ($w4_id)"
+ok "the finished coordinator waited (--linger-secs $COEVO_LINGER_SECS) for the worker lost near the end ($w4_id): $(logs "$(coordinator)" | grep -o 'waiting up to [0-9]* s for [0-9]* worker(s)' | head -1)"
 wait_for 30 "worker 3 to exit when the study is complete" exited "$w3"
 [ "$(docker inspect -f '{{.State.ExitCode}}' "$w3")" = 0 ] || fail "worker 3 exited $(docker inspect -f '{{.State.ExitCode}}' "$w3") after the study, expected 0"
 has "$w3" "the study is complete" || fail "worker 3 did not say the study is complete"

@@ -88,6 +88,8 @@ struct Counters {
 struct Shared {
     config: FaultConfig,
     healed: AtomicBool,
+    /// While set, nothing goes through: chunks read are held, new connections wait.
+    partitioned: AtomicBool,
     counters: Counters,
 }
 
@@ -128,6 +130,7 @@ impl FaultProxy {
         let shared = Arc::new(Shared {
             config,
             healed: AtomicBool::new(false),
+            partitioned: AtomicBool::new(false),
             counters: Counters::default(),
         });
         let runtime = tokio::runtime::Builder::new_current_thread()
@@ -181,6 +184,19 @@ impl FaultProxy {
     /// Chunks already being delayed finish their delay; connections stay open.
     pub fn heal(&self) {
         self.shared.healed.store(true, Ordering::SeqCst);
+    }
+
+    /// A network partition: from now on nothing goes through either way (each chunk read is
+    /// held, so the peers' buffers fill and they see silence, not a closed connection, and a
+    /// new connection is accepted but not forwarded), until [`FaultProxy::end_partition`].
+    pub fn partition(&self) {
+        self.shared.partitioned.store(true, Ordering::SeqCst);
+    }
+
+    /// The partition heals: what was held goes through, in order, and new connections are
+    /// forwarded again.
+    pub fn end_partition(&self) {
+        self.shared.partitioned.store(false, Ordering::SeqCst);
     }
 }
 
@@ -239,6 +255,7 @@ enum End {
 
 /// Forwards one connection, numbered `sequence`, to `upstream`.
 async fn serve(mut client: TcpStream, upstream: SocketAddr, sequence: u64, shared: Arc<Shared>) {
+    while_partitioned(&shared).await;
     let born = Instant::now();
     let mut server = match tokio::time::timeout(CONNECT_TIMEOUT, TcpStream::connect(upstream)).await
     {
@@ -358,6 +375,7 @@ where
                 tokio::time::sleep(delay).await;
             }
         }
+        while_partitioned(shared).await;
         if to.write_all(&buf[..n]).await.is_err() {
             return End::Failed;
         }
@@ -365,6 +383,13 @@ where
             .counters
             .bytes_forwarded
             .fetch_add(n as u64, Ordering::SeqCst);
+    }
+}
+
+/// Waits for the end of a partition (returns at once when there is none).
+async fn while_partitioned(shared: &Shared) {
+    while shared.partitioned.load(Ordering::SeqCst) {
+        tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
 
@@ -537,6 +562,39 @@ mod tests {
             ..FaultStats::default()
         };
         assert_eq!(stats_when(&proxy, |s| *s == expected), expected);
+    }
+
+    #[test]
+    fn a_partition_holds_everything_until_it_ends() {
+        let proxy = FaultProxy::start(echo_server(), FaultConfig::default());
+        let mut open = connect(&proxy);
+        open.write_all(b"before").unwrap();
+        let mut buf = [0u8; 6];
+        open.read_exact(&mut buf).unwrap();
+        proxy.partition();
+        open.set_read_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
+        open.write_all(b"during").unwrap();
+        // Nothing comes back, and the connection is not closed either.
+        let e = open.read(&mut buf).unwrap_err();
+        assert!(
+            matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut),
+            "{e}"
+        );
+        // A new connection is accepted but gets nothing through.
+        let mut new = connect(&proxy);
+        new.set_read_timeout(Some(Duration::from_millis(300)))
+            .unwrap();
+        new.write_all(b"fresh!").unwrap();
+        assert!(new.read(&mut buf).is_err());
+        proxy.end_partition();
+        // What was held goes through, in order, on both.
+        open.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        open.read_exact(&mut buf).unwrap();
+        assert_eq!(&buf, b"during");
+        new.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        new.read_exact(&mut buf).unwrap();
+        assert_eq!(&buf, b"fresh!");
     }
 
     #[test]

@@ -490,6 +490,7 @@ pub mod raw_client {
     pub fn register(name: &str, slots: u32) -> coevo_proto::v1::RegisterRequest {
         coevo_proto::v1::RegisterRequest {
             instance: name.into(),
+            stays: false,
             worker_name: name.into(),
             slots,
             protocol_version: coevo_proto::PROTOCOL_VERSION,

@@ -377,6 +377,7 @@ pub mod fake_workers {
                     protocol_version: coevo_proto::PROTOCOL_VERSION,
                     science_version: coevo_common::SCIENCE_VERSION,
                     instance: format!("fake-{w}"),
+                    stays: false,
                 })
                 .await
             {

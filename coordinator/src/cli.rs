@@ -252,10 +252,11 @@ pub struct ExecutionArgs {
     /// job_timeout_secs`).
     #[arg(long)]
     pub job_timeout_secs: Option<u64>,
-    /// With --listen: once the study is complete, how long (seconds) to keep answering
-    /// "study complete" to workers that may not have heard it (connected ones that have not,
-    /// and ones lost in the last 10 minutes that may come back) before exiting; it exits
-    /// as soon as every worker heard it (default 120; `[dispatch] linger_secs`).
+    /// With --listen: once the study is complete, how long (seconds, at least 2) to keep
+    /// answering "study complete" to workers that may not have heard it (connected ones that
+    /// have not said goodbye, except those started with --stay, and ones lost in the last 10
+    /// minutes that may come back) before exiting; it exits as soon as all of them said
+    /// goodbye (default 120; `[dispatch] linger_secs`).
     #[arg(long, requires = "listen")]
     pub linger_secs: Option<u64>,
     /// With --listen: at most this many connections open at once; one more is closed at once

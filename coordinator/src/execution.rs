@@ -455,7 +455,8 @@ pub fn run(
         .local_addr()
         .map_err(|e| ExecutionError::Server(e.to_string()))?;
     let tls = if server.tls.is_some() { " (TLS)" } else { "" };
-    if progress.mode() == crate::progress::ProgressMode::Events {
+    let events = progress.mode() == crate::progress::ProgressMode::Events;
+    if events {
         // `--log-format json`: every stderr line a JSON object.
         tracing::warn!(%bound, tls = server.tls.is_some(), "coordinator listening on {bound}{tls}");
     } else {
@@ -508,10 +509,11 @@ pub fn run(
         // The study is done: the workers' next fetch or heartbeat says so, and they exit
         // (and deregister). Serve a little longer so they hear it: at least 2 s (a worker
         // reconnecting now hears it too), then for as long as some worker may not have heard
-        // it (connected and not yet told, or lost without a goodbye in the last 10 minutes:
-        // it may be reconnecting through a partition), at most `linger` (`--linger-secs`);
-        // a worker kept with --stay is not waited for, and a signal ends the wait. A
-        // restarted coordinator of a finished study tells the workers that come back later.
+        // it (connected and no goodbye yet, or lost without one in the last 10 minutes: it
+        // may be reconnecting through a partition), at most `linger` (`--linger-secs`); a
+        // worker that declared --stay is not waited for, and a signal ends the wait. (A
+        // coordinator started again on the finished database serves its 2 s too, telling the
+        // workers that reach it meanwhile.)
         dispatch.complete_study();
         let linger = config.dispatch.linger.max(MIN_LINGER);
         let (dispatch, stop) = (dispatch.clone(), stop.clone());
@@ -532,13 +534,18 @@ pub fn run(
                     if !said {
                         said = true;
                         let secs = linger.saturating_sub(waited).as_secs();
-                        tracing::info!(workers = ?awaited, "the study is complete: waiting up to {secs} s for workers that may not have heard it (--linger-secs)");
-                        if !quiet {
-                            eprintln!(
-                                "the study is complete: waiting up to {secs} s for {} worker(s) that may not have heard it ({}; --linger-secs; Ctrl-C ends the wait)",
-                                awaited.len(),
-                                awaited.join(", ")
-                            );
+                        if events {
+                            // `--log-format json`: the line as an event, shown by default.
+                            tracing::warn!(workers = ?awaited, "the study is complete: waiting up to {secs} s for {} worker(s) that may not have heard it (--linger-secs)", awaited.len());
+                        } else {
+                            tracing::info!(workers = ?awaited, "waiting for workers that may not have heard the end");
+                            if !quiet {
+                                eprintln!(
+                                    "the study is complete: waiting up to {secs} s for {} worker(s) that may not have heard it ({}; --linger-secs; Ctrl-C ends the wait)",
+                                    awaited.len(),
+                                    awaited.join(", ")
+                                );
+                            }
                         }
                     }
                 }

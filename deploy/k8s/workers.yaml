@@ -1,12 +1,16 @@
 # Stateless workers, as a work-queue Job: `parallelism` pods run at once (change it with
 # `kubectl patch job coevo-worker -p '{"spec":{"parallelism":N}}'`); each exits 0 when the
 # coordinator says the study is complete, and the Job then ends Completed with the
-# coordinator. A pod that fails, or is drained before the end (exit 75), is started again.
+# coordinator. Until a pod has succeeded, a pod that fails, or is drained before the end
+# (exit 75), is started again; once one has (a work queue: the first success says the work is
+# done), the Job starts no new pods and completes when the running ones have ended.
 # A pod that missed the end (cut off from the coordinator when the study completed, and the
 # finished coordinator's wait for it, --linger-secs, ran out) leaves once the coordinator has
-# been unreachable for 15 minutes, and succeeds (exit 0), so the Job completes instead of
-# restarting it for ever; a coordinator pod that is replaced comes back well within that.
-# (Should the coordinator be down for longer, the workers leave: apply this file again.)
+# been unreachable for 30 minutes, and succeeds (exit 0), so the Job completes instead of
+# restarting it for ever. A coordinator pod that is replaced comes back well within that; a
+# pod cut off mid-study for as long also succeeds, and from then on the Job replaces no pod
+# (the study goes on with the others). Should the coordinator be down for longer, the
+# workers leave: start them again with `kubectl replace --force -f deploy/k8s/workers.yaml`.
 # Without --threads a worker runs one slot per CPU of its limit (cgroup cpu.max); requests
 # equal limits, so the slots are the CPUs it gets.
 # The grace period is longer than the drain timeout, so a stopped pod finishes its jobs.
@@ -41,11 +45,12 @@ spec:
             - --drain-timeout-secs
             - "60"
             # A worker stopped before the study is complete (eviction, a node drain) fails,
-            # so the Job replaces it: only the study's end makes a pod succeed.
+            # so the Job replaces it: only the study's end (or a coordinator gone for 30
+            # minutes, see above) makes a pod succeed.
             - --exit-code-on-stop
             - "75"
             - --coordinator-gone-secs
-            - "900"
+            - "1800"
             - --exit-code-on-gone
             - "0"
           ports:

@@ -13,8 +13,11 @@
 //! `--coordinator-file`; `--stay` keeps the worker waiting for the next one instead) or the
 //! worker was drained by a signal (`--exit-code-on-stop N` makes that N, as the Kubernetes
 //! manifests do with 75), 130 a second signal, 1 any other error (address, files), 3
-//! unauthenticated (token), 4 refused (protocol or science version), 5 TLS mismatch (a plain
-//! `http://` dial to a TLS coordinator).
+//! unauthenticated (token), 4 refused (protocol or science version, or an invalid
+//! registration), 5 TLS mismatch (a plain `http://` dial to a TLS coordinator), 6 the
+//! coordinator it served unreachable for `--coordinator-gone-secs` (`--exit-code-on-gone N`
+//! makes that N, as the Kubernetes worker Job does with 0), 7 stopped by a signal before it
+//! ever reached a coordinator.
 //!
 //! ## Layout
 //!

@@ -395,6 +395,7 @@ impl Session {
                 protocol_version: PROTOCOL_VERSION,
                 science_version: coevo_common::SCIENCE_VERSION,
                 instance: self.instance.clone(),
+                stays: self.config.stay,
             })
             .await
             .map_err(|s| match fatal(&s) {

@@ -2,9 +2,15 @@
 //! One past the limit is accepted and closed at once (the worker sees a closed connection and
 //! retries with its backoff; the coordinator logs why, at most every 10 s), so a flood of
 //! connections (a misconfigured fleet, a client that leaks channels) cannot exhaust the
-//! coordinator's memory or file descriptors. Each connection gets TCP_NODELAY and TCP
-//! keepalive here: tonic applies its own TCP settings only to listeners it binds itself.
+//! coordinator's memory or file descriptors. The process's open-file limit (`ulimit -n`,
+//! often 1024 in a shell) bounds it too: an accept that fails for it (or any other reason) is
+//! logged and retried after 100 ms, instead of at once in a busy loop, so the connections
+//! beyond it wait in the listen queue. Each connection gets TCP_NODELAY and TCP keepalive
+//! here: tonic applies its own TCP settings only to listeners it binds itself. A connection
+//! whose client sends nothing within 10 s of the accept is closed, so that silent connections
+//! cannot hold the places (over TLS the handshake has its own 10-s timeout too).
 
+use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -16,12 +22,17 @@ use tokio_stream::Stream;
 use tonic::transport::server::{Connected, TcpConnectInfo, TcpIncoming};
 
 /// The default limit (`--max-connections`): a worker holds one connection, so this is far
-/// more workers than one coordinator serves, and far fewer descriptors than a process may
-/// open.
+/// more workers than one coordinator serves (raise `ulimit -n` to match it).
 pub const DEFAULT_MAX_CONNECTIONS: usize = 4096;
 
-/// How often a refused connection is logged at most.
+/// How often a refused connection or a failed accept is logged at most.
 const WARN_EVERY: Duration = Duration::from_secs(10);
+
+/// A connection that sends nothing for this long after it was accepted is closed.
+pub const SILENT_LIMIT: Duration = Duration::from_secs(10);
+
+/// How long to wait after a failed accept (out of file descriptors) before the next.
+const ACCEPT_BACKOFF: Duration = Duration::from_millis(100);
 
 /// The accepted connections of a listener, at most `max` open at once.
 pub struct LimitedIncoming {
@@ -30,6 +41,9 @@ pub struct LimitedIncoming {
     max: usize,
     refused: u64,
     last_warning: Option<Instant>,
+    last_accept_warning: Option<Instant>,
+    backoff: Option<Pin<Box<tokio::time::Sleep>>>,
+    silent_limit: Duration,
 }
 
 impl LimitedIncoming {
@@ -43,7 +57,16 @@ impl LimitedIncoming {
             max: max.max(1),
             refused: 0,
             last_warning: None,
+            last_accept_warning: None,
+            backoff: None,
+            silent_limit: SILENT_LIMIT,
         }
+    }
+
+    /// Closes connections silent for `limit` after their accept instead of [`SILENT_LIMIT`].
+    pub fn silent_limit(mut self, limit: Duration) -> LimitedIncoming {
+        self.silent_limit = limit;
+        self
     }
 
     /// The connections open now (a handle that stays current).
@@ -58,6 +81,12 @@ impl Stream for LimitedIncoming {
     fn poll_next(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
         let this = self.get_mut();
         loop {
+            if let Some(backoff) = &mut this.backoff {
+                if backoff.as_mut().poll(cx).is_pending() {
+                    return Poll::Pending;
+                }
+                this.backoff = None;
+            }
             match Pin::new(&mut this.incoming).poll_next(cx) {
                 Poll::Ready(Some(Ok(stream))) => {
                     if this.open.load(Ordering::SeqCst) >= this.max {
@@ -83,9 +112,21 @@ impl Stream for LimitedIncoming {
                     return Poll::Ready(Some(Ok(LimitedConnection {
                         stream,
                         open: this.open.clone(),
+                        silent: Some(Box::pin(tokio::time::sleep(this.silent_limit))),
                     })));
                 }
-                Poll::Ready(Some(Err(e))) => return Poll::Ready(Some(Err(e))),
+                Poll::Ready(Some(Err(e))) => {
+                    // Out of file descriptors, say: the connection waits in the listen queue.
+                    let now = Instant::now();
+                    if this
+                        .last_accept_warning
+                        .is_none_or(|t| now.duration_since(t) >= WARN_EVERY)
+                    {
+                        this.last_accept_warning = Some(now);
+                        tracing::warn!(error = %e, open = this.open.load(Ordering::SeqCst), "cannot accept a connection (raise `ulimit -n`?); retrying");
+                    }
+                    this.backoff = Some(Box::pin(tokio::time::sleep(ACCEPT_BACKOFF)));
+                }
                 Poll::Ready(None) => return Poll::Ready(None),
                 Poll::Pending => return Poll::Pending,
             }
@@ -97,6 +138,8 @@ impl Stream for LimitedIncoming {
 pub struct LimitedConnection {
     stream: TcpStream,
     open: Arc<AtomicUsize>,
+    /// Until its first byte: when it is closed for its silence.
+    silent: Option<Pin<Box<tokio::time::Sleep>>>,
 }
 
 impl Drop for LimitedConnection {
@@ -119,7 +162,24 @@ impl AsyncRead for LimitedConnection {
         cx: &mut Context<'_>,
         buf: &mut ReadBuf<'_>,
     ) -> Poll<std::io::Result<()>> {
-        Pin::new(&mut self.get_mut().stream).poll_read(cx, buf)
+        let this = self.get_mut();
+        let before = buf.filled().len();
+        let read = Pin::new(&mut this.stream).poll_read(cx, buf);
+        if let Some(silent) = &mut this.silent {
+            match &read {
+                Poll::Ready(Ok(())) if buf.filled().len() > before => this.silent = None,
+                Poll::Ready(_) => {}
+                Poll::Pending => {
+                    if silent.as_mut().poll(cx).is_ready() {
+                        return Poll::Ready(Err(std::io::Error::new(
+                            std::io::ErrorKind::TimedOut,
+                            "the client sent nothing after connecting",
+                        )));
+                    }
+                }
+            }
+        }
+        read
     }
 }
 
@@ -205,5 +265,31 @@ mod tests {
             .unwrap();
         assert_eq!(open.load(Ordering::SeqCst), 2);
         assert!(fourth.connect_info().remote_addr().is_some());
+    }
+
+    #[tokio::test]
+    async fn a_connection_that_sends_nothing_is_closed_and_one_that_speaks_is_not() {
+        use tokio::io::AsyncWriteExt;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut incoming =
+            LimitedIncoming::new(listener, 4).silent_limit(Duration::from_millis(200));
+        let _silent_client = TcpStream::connect(addr).await.unwrap();
+        let mut silent = incoming.next().await.unwrap().unwrap();
+        let mut speaking_client = TcpStream::connect(addr).await.unwrap();
+        let mut speaking = incoming.next().await.unwrap().unwrap();
+        speaking_client.write_all(b"x").await.unwrap();
+        let mut byte = [0u8; 1];
+        assert_eq!(speaking.read(&mut byte).await.unwrap(), 1);
+        // The silent one's read fails once the limit passes ...
+        let e = tokio::time::timeout(Duration::from_secs(5), silent.read(&mut byte))
+            .await
+            .expect("closed within the limit")
+            .unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::TimedOut);
+        // ... while the one that spoke waits as long as it likes.
+        let waiting =
+            tokio::time::timeout(Duration::from_millis(400), speaking.read(&mut byte)).await;
+        assert!(waiting.is_err(), "a connection that spoke was closed");
     }
 }

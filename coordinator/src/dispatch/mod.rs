@@ -366,23 +366,11 @@ impl Dispatch {
         self.lock().complete
     }
 
-    /// Whether the study is done, as an answer to `worker` (who is then known to have been
-    /// told: see [`Dispatch::awaited_workers`]).
-    pub fn tell_complete(&self, worker: &str) -> bool {
-        let mut g = self.lock();
-        if g.complete {
-            g.registry.tell_complete(worker, Instant::now());
-        }
-        g.complete
-    }
-
     /// The remote workers a finished study still waits for before its coordinator exits:
-    /// those connected that may not have heard the end (told, and still calling two
-    /// heartbeats later, is a worker kept with `--stay`), and those lost without a goodbye
-    /// in the last 10 minutes, which may come back to hear it.
+    /// those connected that do not stay (`--stay`), until they say goodbye, and those lost
+    /// without a goodbye in the last 10 minutes, which may come back to hear the end.
     pub fn awaited_workers(&self) -> Vec<WorkerId> {
-        let heard = 2 * self.config.heartbeat_interval;
-        self.lock().registry.awaited(Instant::now(), heard)
+        self.lock().registry.awaited(Instant::now())
     }
 
     /// Whether leasing stopped.
@@ -403,6 +391,7 @@ impl Dispatch {
         name: &str,
         slots: u32,
         instance: &str,
+        stays: bool,
         versions: (u32, u32),
     ) -> Result<WorkerId, DispatchError> {
         let (protocol, science) = versions;
@@ -415,7 +404,9 @@ impl Dispatch {
             });
         }
         let mut g = self.lock();
-        let (id, again) = g.registry.register(name, slots, instance, Instant::now());
+        let (id, again) = g
+            .registry
+            .register(name, slots, instance, stays, Instant::now());
         let forgiven = if again { g.queue.forgive(&id) } else { 0 };
         drop(g);
         if forgiven > 0 {
@@ -714,9 +705,9 @@ impl Dispatch {
     /// A worker leaves: its leases go back to the queue.
     pub fn deregister(&self, worker: &str) -> Result<(), DispatchError> {
         let mut g = self.lock();
-        g.registry
-            .remove(worker)
-            .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
+        if !g.registry.remove(worker) {
+            return Err(DispatchError::UnknownWorker(worker.to_string()));
+        }
         g.queue.release(worker);
         drop(g);
         self.wake();

@@ -1,5 +1,5 @@
 //! The worker registry: who is connected, with how many slots, when each was last heard
-//! from, whether it drains, what it completed, whether it heard that the study is complete;
+//! from, whether it drains, what it completed, whether it stays after the study (`--stay`);
 //! and who was lost without saying goodbye (they may come back). Pure state with time passed
 //! in; the reaper in [`super::Dispatch::reap`] decides with it who is lost.
 
@@ -25,8 +25,9 @@ pub struct WorkerEntry {
     pub completed: u64,
     /// The process it names itself by (empty: none).
     pub instance: String,
-    /// When it was first answered that the study is complete.
-    pub told_complete: Option<Instant>,
+    /// It stays when the study is complete (`--stay`): a finished study does not wait for
+    /// its goodbye.
+    pub stays: bool,
 }
 
 /// A worker as the progress display shows it.
@@ -64,6 +65,10 @@ struct LostWorker {
     at: Instant,
     name: String,
     instance: String,
+    /// A new process registered under its name (its host or pod, restarted): not waited for
+    /// any more, though its instance is kept (should it come back after all, it is the same
+    /// worker for the poison rule).
+    replaced: bool,
 }
 
 /// How long a worker lost without a goodbye is remembered (its instance, so that the same
@@ -98,6 +103,7 @@ impl WorkerRegistry {
         name: &str,
         slots: u32,
         instance: &str,
+        stays: bool,
         now: Instant,
     ) -> (WorkerId, bool) {
         let known = (!instance.is_empty())
@@ -113,16 +119,10 @@ impl WorkerRegistry {
         }
         // Not lost any more; and a new process under the name of a lost one (the same host
         // or pod, restarted) replaces it: the lost one is not waited for.
-        let replaced: Vec<(WorkerId, String)> = self
-            .lost
-            .iter()
-            .filter(|(lost_id, lost)| **lost_id == id || (!again && lost.name == name))
-            .map(|(lost_id, lost)| (lost_id.clone(), lost.instance.clone()))
-            .collect();
-        for (lost_id, lost_instance) in replaced {
-            self.lost.remove(&lost_id);
-            if lost_id != id {
-                self.forget_instance(&lost_instance, &lost_id);
+        self.lost.remove(&id);
+        if !again {
+            for lost in self.lost.values_mut().filter(|l| l.name == name) {
+                lost.replaced = true;
             }
         }
         let completed = self.workers.get(&id).map_or(0, |w| w.completed);
@@ -135,7 +135,7 @@ impl WorkerRegistry {
                 draining: false,
                 completed,
                 instance: instance.to_string(),
-                told_complete: None,
+                stays,
             },
         );
         (id, again)
@@ -152,7 +152,7 @@ impl WorkerRegistry {
                 draining: false,
                 completed: 0,
                 instance: String::new(),
-                told_complete: None,
+                stays: false,
             },
         );
     }
@@ -183,11 +183,20 @@ impl WorkerRegistry {
     }
 
     /// `id` said goodbye: it is forgotten, with its instance (a process that deregistered
-    /// does not come back under it).
-    pub fn remove(&mut self, id: &str) -> Option<WorkerEntry> {
-        let w = self.workers.remove(id)?;
-        self.forget_instance(&w.instance, id);
-        Some(w)
+    /// does not come back under it), whether it was connected or thought lost (a worker reaped
+    /// during a partition that drains afterwards). Whether it was known.
+    pub fn remove(&mut self, id: &str) -> bool {
+        if let Some(w) = self.workers.remove(id) {
+            self.forget_instance(&w.instance, id);
+            return true;
+        }
+        match self.lost.remove(id) {
+            Some(lost) => {
+                self.forget_instance(&lost.instance, id);
+                true
+            }
+            None => false,
+        }
     }
 
     /// `id` went silent at `now`: it is remembered as lost (see [`FORGET_LOST`]).
@@ -199,6 +208,7 @@ impl WorkerRegistry {
                 at: now,
                 name: w.name.clone(),
                 instance: w.instance.clone(),
+                replaced: false,
             },
         );
         Some(w)
@@ -229,28 +239,19 @@ impl WorkerRegistry {
         self.instances.len()
     }
 
-    /// `id` was answered at `now` that the study is complete (the first time counts).
-    pub fn tell_complete(&mut self, id: &str, now: Instant) {
-        if let Some(w) = self.workers.get_mut(id) {
-            w.told_complete.get_or_insert(now);
-        }
-    }
-
-    /// The remote workers a finished study still waits for at `now`: every connected one,
-    /// except those still calling `heard` after they were first told (they stay, as `--stay`
-    /// says: a worker that heard the end says goodbye at once, and one whose answer was lost
-    /// calls again and is told again), and every one lost without a goodbye within
-    /// [`MAY_RETURN`].
-    pub fn awaited(&self, now: Instant, heard: Duration) -> Vec<WorkerId> {
-        let connected = self.workers.iter().filter(|(id, w)| {
-            id.as_str() != LOCAL_WORKER
-                && w.told_complete
-                    .is_none_or(|t| w.last_seen.saturating_duration_since(t) < heard)
-        });
-        let lost = self
-            .lost
+    /// The remote workers a finished study still waits for at `now`: every connected one
+    /// that does not stay (`--stay`) until it says goodbye (a worker that heard the end says
+    /// it at once; one whose answers are lost keeps calling and is told again), and every one
+    /// lost without a goodbye within [`MAY_RETURN`] and not replaced by a new process of
+    /// its name.
+    pub fn awaited(&self, now: Instant) -> Vec<WorkerId> {
+        let connected = self
+            .workers
             .iter()
-            .filter(|(_, lost)| now.saturating_duration_since(lost.at) <= MAY_RETURN);
+            .filter(|(id, w)| id.as_str() != LOCAL_WORKER && !w.stays);
+        let lost = self.lost.iter().filter(|(_, lost)| {
+            !lost.replaced && now.saturating_duration_since(lost.at) <= MAY_RETURN
+        });
         connected
             .map(|(id, _)| id.clone())
             .chain(lost.map(|(id, _)| id.clone()))
@@ -302,8 +303,8 @@ mod tests {
         let t0 = Instant::now();
         let mut r = WorkerRegistry::new(7);
         r.register_local(2, t0);
-        let (a, _) = r.register("alpha", 2, "alpha/10/1", t0);
-        let (b, _) = r.register("beta", 1, "", t0);
+        let (a, _) = r.register("alpha", 2, "alpha/10/1", false, t0);
+        let (b, _) = r.register("beta", 1, "", false, t0);
         assert_eq!((a.as_str(), b.as_str()), ("w7-1", "w7-2"));
         r.touch(&b, t0 + 2 * S);
         // The local threads never go silent.
@@ -316,35 +317,41 @@ mod tests {
         assert_eq!(r.describe("w9-9"), "w9-9");
         // The same process registering again is the same worker; another process is not.
         r.lose(&a, t0);
-        assert_eq!(r.register("alpha", 2, "alpha/10/1", t0), (a.clone(), true));
         assert_eq!(
-            r.register("alpha", 2, "alpha/11/2", t0),
+            r.register("alpha", 2, "alpha/10/1", false, t0),
+            (a.clone(), true)
+        );
+        assert_eq!(
+            r.register("alpha", 2, "alpha/11/2", false, t0),
             ("w7-3".to_string(), false)
         );
-        assert!(!r.register("beta", 1, "", t0).1);
+        assert!(!r.register("beta", 1, "", false, t0).1);
     }
 
     #[test]
     fn a_goodbye_forgets_the_instance_and_the_lost_are_forgotten_after_an_hour() {
         let t0 = Instant::now();
         let mut r = WorkerRegistry::new(1);
-        let (a, _) = r.register("a", 1, "a/1/1", t0);
-        let (b, _) = r.register("b", 1, "b/1/1", t0);
+        let (a, _) = r.register("a", 1, "a/1/1", false, t0);
+        let (b, _) = r.register("b", 1, "b/1/1", false, t0);
         assert_eq!(r.instances_known(), 2);
         // A goodbye: the same instance later is a new worker.
         r.remove(&a);
         assert_eq!(r.instances_known(), 1);
-        assert_eq!(r.register("a", 1, "a/1/1", t0).0, "w1-3");
+        assert_eq!(r.register("a", 1, "a/1/1", false, t0).0, "w1-3");
         // Lost: remembered for an hour, then forgotten with its instance.
         r.lose(&b, t0);
         r.prune(t0 + FORGET_LOST);
         assert_eq!(r.instances_known(), 2);
         r.prune(t0 + FORGET_LOST + S);
         assert_eq!(r.instances_known(), 1);
-        assert_eq!(r.register("b", 1, "b/1/1", t0 + FORGET_LOST + S).0, "w1-4");
+        assert_eq!(
+            r.register("b", 1, "b/1/1", false, t0 + FORGET_LOST + S).0,
+            "w1-4"
+        );
         // Thousands of workers lost over a long study leave nothing behind.
         for i in 0..5000 {
-            let (id, _) = r.register(&format!("x{i}"), 1, &format!("x/{i}/1"), t0);
+            let (id, _) = r.register(&format!("x{i}"), 1, &format!("x/{i}/1"), false, t0);
             r.lose(&id, t0);
         }
         assert_eq!(r.instances_known(), 5002);
@@ -353,39 +360,34 @@ mod tests {
     }
 
     #[test]
-    fn a_finished_study_waits_for_who_has_not_heard_and_for_the_recently_lost() {
+    fn a_finished_study_waits_for_who_has_not_said_goodbye_and_for_the_recently_lost() {
         let t0 = Instant::now();
-        let heard = 2 * S;
         let mut r = WorkerRegistry::new(1);
         r.register_local(2, t0);
-        let (a, _) = r.register("a", 1, "a/1/1", t0);
-        let (b, _) = r.register("b", 1, "b/1/1", t0);
-        let (c, _) = r.register("c", 1, "c/1/1", t0);
-        // The local threads are never waited for.
-        assert_eq!(r.awaited(t0, heard), vec![a.clone(), b.clone(), c.clone()]);
-        // a heard the end and says goodbye; b heard it and stays (it keeps calling); c was
-        // lost before the end.
-        r.tell_complete(&a, t0);
-        r.remove(&a);
-        r.tell_complete(&b, t0);
+        let (a, _) = r.register("a", 1, "a/1/1", false, t0);
+        let (b, _) = r.register("b", 1, "b/1/1", false, t0);
+        let (c, _) = r.register("c", 1, "c/1/1", false, t0);
+        let (stays, _) = r.register("s", 1, "s/1/1", true, t0);
+        // The local threads and a worker that stays (--stay) are never waited for.
+        assert_eq!(r.awaited(t0), vec![a.clone(), b.clone(), c.clone()]);
+        assert!(r.contains(&stays));
+        // a says goodbye; c is lost (it may be cut off and come back).
+        assert!(r.remove(&a));
         r.lose(&c, t0);
-        // b was told once: its answer may have been lost, so it is still waited for ...
-        assert_eq!(r.awaited(t0 + S, heard), vec![b.clone(), c.clone()]);
-        // ... until it is still calling `heard` after it was told (it stays, by choice).
-        r.tell_complete(&b, t0 + heard);
-        r.touch(&b, t0 + heard);
-        assert_eq!(r.awaited(t0 + heard, heard), vec![c.clone()]);
+        assert_eq!(r.awaited(t0 + S), vec![b.clone(), c.clone()]);
+        // b, reaped during a partition, drains afterwards: its goodbye counts.
+        r.lose(&b, t0 + S);
+        assert!(r.remove(&b));
+        assert!(!r.remove(&b));
+        assert_eq!(r.awaited(t0 + S), vec![c.clone()]);
         // A worker lost long ago has left by itself: nobody is waited for.
-        assert!(r.awaited(t0 + MAY_RETURN + S, heard).is_empty());
-        // One told once, then lost, may not have heard: waited for.
-        let (d, _) = r.register("d", 1, "d/1/1", t0);
-        r.tell_complete(&d, t0);
-        r.lose(&d, t0 + S);
-        assert_eq!(r.awaited(t0 + 2 * S, heard), vec![c.clone(), d.clone()]);
+        assert!(r.awaited(t0 + MAY_RETURN + S).is_empty());
         // A new process under c's name (its host, restarted) replaces it: the new one is
-        // waited for (connected, not told yet), c no more.
-        let (e, again) = r.register("c", 1, "c/2/9", t0 + 2 * S);
+        // waited for, c no more; but c's instance is kept, so that c coming back after all
+        // is still c (its crashes taken back), not a new worker.
+        let (e, again) = r.register("c", 1, "c/2/9", false, t0 + 2 * S);
         assert!(!again);
-        assert_eq!(r.awaited(t0 + 2 * S, heard), vec![e, d]);
+        assert_eq!(r.awaited(t0 + 2 * S), vec![e]);
+        assert_eq!(r.register("c", 1, "c/1/1", false, t0 + 3 * S), (c, true));
     }
 }

@@ -86,6 +86,7 @@ impl CoordinatorService {
             &r.worker_name,
             r.slots,
             &r.instance,
+            r.stays,
             (r.protocol_version, r.science_version),
         )?;
         tracing::info!(worker = %r.worker_name, id = %id, slots = r.slots, "worker registered");
@@ -119,7 +120,7 @@ impl CoordinatorService {
                 (r.free_slots as usize).min(MAX_JOBS_PER_ANSWER),
             )?;
             let now = Instant::now();
-            let study_complete = self.dispatch.tell_complete(&r.worker_id);
+            let study_complete = self.dispatch.study_complete();
             if !jobs.is_empty() || now >= deadline || study_complete {
                 let job_deadline = self.dispatch.worker_deadline().as_millis() as u64;
                 return Ok(Response::new(FetchJobsResponse {
@@ -242,7 +243,7 @@ impl CoordinatorService {
             self.dispatch
                 .heartbeat(&r.worker_id, draining, &r.running_jobs, &r.delivering_jobs)?;
         Ok(Response::new(HeartbeatResponse {
-            study_complete: self.dispatch.tell_complete(&r.worker_id),
+            study_complete: self.dispatch.study_complete(),
             drop_jobs,
         }))
     }
@@ -376,9 +377,16 @@ pub async fn serve(
         .http2_keepalive_timeout(Some(Duration::from_secs(20)))
         .timeout(MAX_WAIT + Duration::from_secs(30));
     if let Some(id) = tls {
-        builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(
-            tonic::transport::Identity::from_pem(id.cert_pem, id.key_pem),
-        ))?;
+        // A connection that never completes its handshake does not hold a place of the
+        // connection limit for ever.
+        builder = builder.tls_config(
+            tonic::transport::ServerTlsConfig::new()
+                .identity(tonic::transport::Identity::from_pem(
+                    id.cert_pem,
+                    id.key_pem,
+                ))
+                .timeout(Duration::from_secs(10)),
+        )?;
     }
     let result = builder
         .add_service(service)

@@ -38,7 +38,7 @@ fn eval(l: &Lease) -> Evaluated {
 #[test]
 fn versions_are_checked_and_named() {
     let d = Dispatch::new(quick(), 1, 0);
-    let e = d.register("w", 1, "w/1", (1, V.1)).unwrap_err();
+    let e = d.register("w", 1, "w/1", false, (1, V.1)).unwrap_err();
     let text = e.to_string();
     assert!(
         text.contains("protocol 1") && text.contains(&format!("protocol {}", V.0)),
@@ -63,7 +63,7 @@ fn job_ids_are_stable_and_separate_runs() {
 fn a_result_is_accepted_from_anyone_and_a_differing_copy_is_counted() {
     let d = Dispatch::new(quick(), 1, 0);
     let rx = d.submit(&batch(1));
-    let a = d.register("alpha", 1, "alpha/1", V).unwrap();
+    let a = d.register("alpha", 1, "alpha/1", false, V).unwrap();
     let l = d.lease(&a, 1).unwrap().remove(0);
     // A worker of a previous coordinator process (unknown id) delivers first: accepted.
     let ack = d.report_result("w0-9", l.id, eval(&l)).unwrap();
@@ -90,7 +90,7 @@ fn a_result_is_accepted_from_anyone_and_a_differing_copy_is_counted() {
 fn heartbeats_renew_leases_and_requeue_what_they_do_not_list() {
     let d = Dispatch::new(quick(), 1, 0);
     let _rx = d.submit(&batch(2));
-    let a = d.register("alpha", 2, "alpha/1", V).unwrap();
+    let a = d.register("alpha", 2, "alpha/1", false, V).unwrap();
     let leases = d.lease(&a, 2).unwrap();
     assert_eq!(leases.len(), 2);
     std::thread::sleep(Duration::from_millis(150));
@@ -115,7 +115,7 @@ fn heartbeats_renew_leases_and_requeue_what_they_do_not_list() {
 fn after_a_stall_nobody_is_reaped() {
     let d = Dispatch::new(quick(), 1, 0);
     let _rx = d.submit(&batch(1));
-    let a = d.register("alpha", 1, "alpha/1", V).unwrap();
+    let a = d.register("alpha", 1, "alpha/1", false, V).unwrap();
     d.lease(&a, 1).unwrap();
     std::thread::sleep(Duration::from_millis(300));
     // The reaper's tick came 5 s late: the coordinator was paused. Grace, not reaping.
@@ -132,8 +132,8 @@ fn after_a_stall_nobody_is_reaped() {
 fn a_job_failing_on_two_workers_is_poison_and_reaches_the_driver_as_failed() {
     let d = Dispatch::new(quick(), 1, 0);
     let rx = d.submit(&batch(1));
-    let a = d.register("alpha", 1, "alpha/1", V).unwrap();
-    let b = d.register("beta", 1, "beta/1", V).unwrap();
+    let a = d.register("alpha", 1, "alpha/1", false, V).unwrap();
+    let b = d.register("beta", 1, "beta/1", false, V).unwrap();
     let f = JobFailure::new(FailureKind::Evaluation, "a hinge outside the brain grid");
     let l = d.lease(&a, 1).unwrap().remove(0);
     assert!(
@@ -168,7 +168,7 @@ fn a_job_failing_on_two_workers_is_poison_and_reaches_the_driver_as_failed() {
 fn a_draining_coordinator_leases_nothing_but_takes_results() {
     let d = Dispatch::new(quick(), 1, 0);
     let _rx = d.submit(&batch(2));
-    let a = d.register("alpha", 1, "alpha/1", V).unwrap();
+    let a = d.register("alpha", 1, "alpha/1", false, V).unwrap();
     let l = d.lease(&a, 1).unwrap().remove(0);
     assert!(d.holds(&a, l.id, l.attempt));
     d.stop_leasing();
@@ -194,7 +194,7 @@ fn the_stall_threshold_fits_the_shortest_lease_timeout() {
     assert_eq!(d.stall_threshold(), Duration::from_secs(1));
     let dispatch = Dispatch::new(shortest, 1, 0);
     let _rx = dispatch.submit(&batch(1));
-    let a = dispatch.register("alpha", 1, "alpha/1", V).unwrap();
+    let a = dispatch.register("alpha", 1, "alpha/1", false, V).unwrap();
     dispatch.lease(&a, 1).unwrap();
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(dispatch.reap(Instant::now(), Duration::from_millis(900)), 0);

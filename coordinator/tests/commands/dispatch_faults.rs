@@ -107,7 +107,13 @@ fn faulty_worker(dispatch: Arc<Dispatch>, seed: u64, done: Arc<AtomicBool>, late
     let timeout = dispatch.config().lease_timeout;
     while !done.load(Ordering::SeqCst) {
         let id = dispatch
-            .register(&format!("fake-{seed}"), 2, &format!("fake-{seed}"), V)
+            .register(
+                &format!("fake-{seed}"),
+                2,
+                &format!("fake-{seed}"),
+                false,
+                V,
+            )
             .unwrap();
         let mut held: Vec<Lease> = Vec::new();
         let mut forgotten: Vec<Lease> = Vec::new();
@@ -339,6 +345,7 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
                     protocol_version: coevo_proto::PROTOCOL_VERSION,
                     science_version: coevo_common::SCIENCE_VERSION,
                     instance: String::new(),
+                    stays: false,
                 })
                 .await
                 .unwrap()

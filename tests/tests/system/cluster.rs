@@ -313,62 +313,60 @@ async fn a_worker_back_from_a_partition_takes_back_the_crash_counted_against_it(
     assert_eq!(export(&db), reference, "{log}");
 }
 
-/// A worker cut off when the study completes (lost: silent past the lease timeout) still hears
-/// it: the finished coordinator keeps answering for up to `--linger-secs` while a worker lost
-/// in the last 10 minutes may come back (it used to leave after 2 heartbeats + 3 s), and it
-/// exits as soon as that worker has heard the end and said goodbye.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_finished_coordinator_waits_for_a_worker_cut_off_at_its_end() {
+/// A worker cut off when the study completes (a partition through the fault proxy: it is
+/// lost, silent past the lease timeout) still hears it: the finished coordinator keeps
+/// answering for up to `--linger-secs` while a worker lost in the last 10 minutes may come
+/// back (it used to leave after 2 heartbeats + 3 s), and when the partition heals the worker
+/// hears the end, exits 0 and says goodbye, and the coordinator exits then, not at the end of
+/// its wait.
+#[test]
+fn a_worker_cut_off_when_the_study_completes_hears_it_when_the_partition_heals() {
     let dir = tempfile::tempdir().unwrap();
     let reference = local_reference();
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("linger.sqlite");
     let port = free_port();
-    let mut coordinator =
-        start_coordinator_with(&db, port, &token, false, &["--linger-secs", "60"]);
-    // A worker that registers, then is cut off: lost before any job is done (nobody else is
-    // there to do them yet).
-    let cut_off = FakeWorker::join(port, "s3cret", "cut-off", 1).await;
-    assert!(
-        wait_until(LONG, || log_of(dir.path(), "coordinator")
-            .contains("worker lost")),
-        "the silent worker was never lost: {}",
-        log_of(dir.path(), "coordinator")
+    let proxy = coevo_tests::fault_proxy::FaultProxy::start(
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        coevo_tests::fault_proxy::FaultConfig::default(),
     );
-    // A healthy worker does the study; it hears the end and exits.
-    let mut worker = start_worker(port, &token);
-    let status = wait_exit(&mut worker, LONG).expect("the worker exits when the study ends");
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--linger-secs", "90"]);
+    // The worker to be cut off dials through the proxy, the other one directly.
+    let via_proxy = format!("http://127.0.0.1:{}", proxy.port());
+    let mut cut = start_worker_at(dir.path(), "cut", &via_proxy, &token, 1);
+    assert!(
+        wait_until(LONG, || log_of(dir.path(), "cut")
+            .contains("result reported")),
+        "{}",
+        log_of(dir.path(), "cut")
+    );
+    proxy.partition();
+    let mut direct = start_worker(port, &token);
+    let status = wait_exit(&mut direct, LONG).expect("the study ends");
     assert!(status.success(), "{status:?}");
-    let ended = std::time::Instant::now();
-    // The coordinator is still there, well past the old 2 heartbeats + 3 s.
-    tokio::time::sleep(Duration::from_secs(8)).await;
+    // Well past the old 2 heartbeats + 3 s (and the 5 s a server stop may take), both still
+    // wait.
+    std::thread::sleep(Duration::from_secs(12));
+    let log = log_of(dir.path(), "coordinator");
     assert!(
         coordinator.try_wait().unwrap().is_none(),
-        "the finished coordinator did not wait for the worker that was cut off: {}",
-        log_of(dir.path(), "coordinator")
+        "the finished coordinator did not wait for the worker that was cut off: {log}"
     );
-    // The cut-off worker is back (the same process registers again): it is told at once.
-    let mut back = FakeWorker::join(port, "s3cret", "cut-off", 1).await;
-    assert_eq!(back.id, cut_off.id, "the same process gets its id back");
-    let answer = back.fetch(1, 5000).await.expect("a fetch");
-    assert!(
-        answer.study_complete && answer.jobs.is_empty(),
-        "{answer:?}"
-    );
-    back.client
-        .deregister(coevo_proto::v1::DeregisterRequest {
-            worker_id: back.id.clone(),
-        })
-        .await
-        .expect("a goodbye");
-    // Everyone heard it: the coordinator exits now, not at the end of its 60 s.
+    assert!(log.contains("worker lost"), "{log}");
+    assert!(cut.try_wait().unwrap().is_none(), "the cut-off worker left");
+    proxy.end_partition();
+    let healed = std::time::Instant::now();
+    let status = wait_exit(&mut cut, Duration::from_secs(60)).expect("it hears the end");
+    assert_eq!(status.code(), Some(0), "{}", log_of(dir.path(), "cut"));
+    assert!(log_of(dir.path(), "cut").contains("the study is complete"));
     let status =
         wait_exit(&mut coordinator, Duration::from_secs(30)).expect("the coordinator exits");
     assert!(status.success(), "{}", log_of(dir.path(), "coordinator"));
     assert!(
-        ended.elapsed() < Duration::from_secs(30),
+        healed.elapsed() < Duration::from_secs(30),
         "the coordinator waited {:?} after everyone heard the end",
-        ended.elapsed()
+        healed.elapsed()
     );
     assert_eq!(export(&db), reference);
 }

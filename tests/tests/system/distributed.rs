@@ -41,15 +41,24 @@ fn workers_exit_0_when_the_study_is_complete_unless_they_stay() {
     let token = token_file(dir.path(), "s3cret");
     let db = dir.path().join("c.sqlite");
     let port = free_port();
-    let mut coordinator = start_coordinator(&db, port, &token, false);
+    // A long wait for workers that may not have heard the end: the one that stays (it says so
+    // when it registers) is not waited for, so the coordinator exits soon after the other.
+    let mut coordinator =
+        start_coordinator_with(&db, port, &token, false, &["--linger-secs", "90"]);
     let url = format!("http://127.0.0.1:{port}");
     let mut done = start_worker_at(dir.path(), "done", &url, &token, 2);
     let mut stays = start_worker_with(dir.path(), "stays", &url, &token, 1, &["--stay"]);
+    let status =
+        wait_exit(&mut done, LONG).expect("the worker exits by itself when the study is complete");
+    assert_eq!(status.code(), Some(0));
+    let left = std::time::Instant::now();
     let status = wait_exit(&mut coordinator, LONG).expect("the run finished");
     assert!(status.success());
-    let status = wait_exit(&mut done, Duration::from_secs(20))
-        .expect("the worker exits by itself when the study is complete");
-    assert_eq!(status.code(), Some(0));
+    assert!(
+        left.elapsed() < Duration::from_secs(30),
+        "the coordinator waited {:?} for a worker that stays",
+        left.elapsed()
+    );
     let log = log_of(dir.path(), "done");
     assert!(log.contains("the study is complete"), "{log}");
     // A finished database served again (a restarted Kubernetes coordinator): a worker that

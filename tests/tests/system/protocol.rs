@@ -23,6 +23,7 @@ fn register(protocol: u32, science: u32) -> RegisterRequest {
         protocol_version: protocol,
         science_version: science,
         instance: String::new(),
+        stays: false,
     }
 }
 
