@@ -20,7 +20,7 @@ WORKDIR /data
 # 50051: the coordinator's gRPC port; 50052: the worker's gRPC health service.
 EXPOSE 50051 50052
 # A worker serves its health service on 50052 however it is started (`docker run coevo:latest
-# --coordinator ...` as the README does), so the health check below is right for it.
+# --coordinator ...` and no other flag), so the health check below is right for it.
 ENV COEVO_HEALTH_LISTEN=0.0.0.0:50052
 HEALTHCHECK --interval=10s --timeout=3s --retries=3 \
   CMD ["coevo-worker", "--check-health", "127.0.0.1:50052"]

@@ -23,7 +23,7 @@ The model integrates with MuJoCo's own step (1 ms RK4, as the study's Revolve2 d
 1/physics_hz step, 1/40 s by default, makes MuJoCo diverge), so the number of MuJoCo steps per
 control step is the CSV's control period over that timestep. MuJoCo and rapier are different
 engines (contacts, solver, joint model): expect the same order of displacement and direction,
-not the same numbers (README, "Checking the physics in MuJoCo").
+not the same numbers (docs/cli.md, "Checking the physics").
 """
 
 import argparse

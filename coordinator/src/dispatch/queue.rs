@@ -2,7 +2,7 @@
 //! under a lease, done, or failed), as a pure state machine. Time is passed in (`now`), so
 //! leases, renewals, expiry and requeueing are tested without sleeping.
 //!
-//! The rules (README, "What holds under faults"):
+//! The rules (docs/distributed.md, "What holds under faults"):
 //!
 //! * A lease lives until `expires`; a heartbeat that lists the job renews it. A job leased to a
 //!   worker but missing from that worker's heartbeats, or whose lease expired, or whose worker
@@ -853,7 +853,7 @@ impl JobQueue {
 
     /// The job deadline: `fixed` when given, else 20 times the slowest result accepted so
     /// far (from lease to result), never under 10 minutes (docs/science.md has no say here:
-    /// this is the dispatch's own rule, README "What holds under faults").
+    /// this is the dispatch's own rule, docs/distributed.md "What holds under faults").
     pub fn deadline(&self, fixed: Option<Duration>) -> Duration {
         fixed.unwrap_or_else(|| (20 * self.slowest).max(Duration::from_secs(600)))
     }

@@ -4,8 +4,8 @@
 //! crosses 1,000 pages: the driver thread, which stores every result, then also wrote every
 //! page a second time and waited for the syncs (a fifth of its time in a 1,000-worker
 //! `bench-dispatch`, and up to 80 ms per sync; moving them here alone raised that benchmark's
-//! mean by a third at 1,000 workers and by a few percent, within the noise, at 50; README
-//! "Running on many machines"). A [`Checkpointer`] opens a
+//! mean by a third at 1,000 workers and by a few percent, within the noise, at 50; docs/performance.md,
+//! "The coordinator's capacity"). A [`Checkpointer`] opens a
 //! second connection and runs passive checkpoints on it, which never block the writer (nor
 //! readers such as `coevo status`); the writer keeps an automatic checkpoint only as a
 //! backstop, at [`BACKSTOP_PAGES`], for a checkpointer that falls far behind.

@@ -454,10 +454,10 @@ fn the_build_context_leaves_out_builds_databases_and_the_token() {
 }
 
 /// The image's health check probes the worker's health port, and the image sets the
-/// variable that makes a worker serve it there however it is started (the README's
+/// variable that makes a worker serve it there however it is started (a plain
 /// `docker run coevo:latest --coordinator ...` gives no --health-listen).
 #[test]
-fn the_image_health_check_works_for_a_worker_started_as_the_readme_does() {
+fn the_image_health_check_works_for_a_worker_started_with_only_its_coordinator() {
     for name in ["Dockerfile", "Dockerfile.runtime"] {
         let text = read(name);
         assert!(
