@@ -6,7 +6,7 @@
 //! What a thread runs is an [`EvalFn`]: the science ([`science`]) or, in tests of the driver,
 //! the dispatch and resume, [`synthetic`] results that cost microseconds. The local threads
 //! lend themselves to each other's RevDE batches when they are idle, as a worker's slots do
-//! ([`coevo_worker::spare_threads`]; same bits).
+//! (`coevo_threads::spare_threads`; same bits).
 //!
 //! A finished job carries the CPU time it took where it ran ([`Evaluated`]), for the report's
 //! compute table (bookkeeping, not science: it never enters a result or the export). While a
@@ -17,10 +17,10 @@
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
 use crate::shutdown::StopSignal;
-use coevo_common::evaluate::{Job, evaluate_with, placeholder};
+use coevo_common::evaluate::{Job, placeholder};
 pub use coevo_proto::outcome::Evaluated;
 use coevo_proto::outcome::{FailureKind, JobFailure, JobOutcome};
-use coevo_worker::spare_threads::SpareThreads;
+use coevo_threads::spare_threads::SpareThreads;
 use std::sync::Arc;
 use std::sync::mpsc::RecvTimeoutError;
 use std::time::{Duration, Instant};
@@ -28,34 +28,13 @@ use std::time::{Duration, Instant};
 /// What a thread does with a job.
 pub type EvalFn = Arc<dyn Fn(&Job) -> JobOutcome + Send + Sync>;
 
-/// Evaluates one job on the calling thread and whatever threads of `spare` are idle, timing
-/// its CPU use (all of those threads').
-pub fn evaluate_timed(job: &Job, spare: &Arc<SpareThreads>) -> JobOutcome {
-    let threads = spare.job();
-    let start = thread_cpu_seconds();
-    let result = evaluate_with(job, &threads)
-        .map_err(|e| JobFailure::new(FailureKind::Evaluation, e.to_string()))?;
-    Ok(Evaluated {
-        result,
-        cpu_seconds: thread_cpu_seconds() - start + threads.helper_cpu_seconds(),
-    })
-}
+pub use coevo_threads::evaluate_timed;
 
 /// The science for `threads` local threads: [`evaluate_timed`] with one pool of spare
-/// threads among them, a panic turned into a failure.
+/// threads among them, a panic turned into a failure (`coevo_threads::evaluate_caught`).
 pub fn science(threads: usize) -> EvalFn {
     let spare = SpareThreads::new(threads);
-    Arc::new(move |job: &Job| {
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| evaluate_timed(job, &spare)))
-            .unwrap_or_else(|p| {
-                let what = p
-                    .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
-                    .or_else(|| p.downcast_ref::<String>().cloned())
-                    .unwrap_or_default();
-                Err(JobFailure::new(FailureKind::Panic, what))
-            })
-    })
+    Arc::new(move |job: &Job| coevo_threads::evaluate_caught(job, &spare))
 }
 
 /// A synthetic result for tests of everything around the science: the body is developed
@@ -91,10 +70,7 @@ pub fn synthetic(fail_every: u64) -> EvalFn {
     })
 }
 
-/// The calling thread's CPU time so far.
-pub fn thread_cpu_seconds() -> f64 {
-    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
-}
+pub use coevo_threads::thread_cpu_seconds;
 
 /// The machine's cores.
 pub fn available_threads() -> usize {

@@ -11,7 +11,7 @@ use coevo_common::genotype::brain::{BrainGenotype, LayoutError};
 use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use coevo_common::scene::Sanity;
 use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate, simulate_open_loop};
-use coevo_worker::spare_threads::SpareThreads;
+use coevo_threads::spare_threads::SpareThreads;
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -3,7 +3,8 @@
 //! Connects to a coordinator (with backoff, saying so when it cannot), registers, then runs
 //! `threads` evaluation slots until the coordinator's study is complete: one long poll asks
 //! for a job per idle slot; each slot evaluates its job on a blocking thread (with the threads
-//! of the idle slots lent to its RevDE batches: [`spare_threads`]) and delivers the result or
+//! of the idle slots lent to its RevDE batches: `coevo_threads::spare_threads`) and delivers
+//! the result or
 //! the failure, retrying until the coordinator answers.
 //! Heartbeats list the jobs held, so their leases stay alive. On shutdown (SIGTERM) a
 //! notification drains it: it stops fetching, finishes and reports its jobs (or abandons them
@@ -28,15 +29,16 @@
 //! * [`tls_probe`]: telling a TLS coordinator dialled over plain http.
 //! * [`health`]: the standard gRPC health service for container probes.
 //! * [`capacity`]: the default slot count (the container's CPU quota).
-//! * [`spare_threads`]: idle slots' threads lent to the running jobs' RevDE batches (also the
-//!   coordinator's local threads use it).
+//!
+//! The evaluation threads themselves (idle slots' threads lent to the running jobs' RevDE
+//! batches, CPU time, a job's evaluation with its failures typed) are the crate
+//! `coevo-threads` (`worker/threads/`), which the coordinator's own threads use too.
 
 pub mod capacity;
 pub mod health;
 pub mod report;
 pub mod session;
 pub mod slot;
-pub mod spare_threads;
 pub mod tls_probe;
 
 use coevo_proto::v1::DeregisterRequest;

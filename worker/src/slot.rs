@@ -11,11 +11,10 @@
 
 use crate::report::{Delivery, deliver};
 use crate::session::{Session, fatal};
-use crate::spare_threads::SpareThreads;
-use coevo_common::evaluate::evaluate_with;
 use coevo_proto::outcome::{FailureKind, JobFailure};
 use coevo_proto::v1::{FetchJobsRequest, LeasedJob, ReportResultRequest, report_result_request};
 use coevo_proto::{RESULT_FORMAT, convert};
+use coevo_threads::spare_threads::SpareThreads;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{Mutex, OwnedSemaphorePermit, Semaphore, mpsc};
@@ -261,29 +260,15 @@ async fn evaluate_leased(
         }
     };
     let spare = spare.clone();
-    let ran = tokio::task::spawn_blocking(move || {
-        let threads = spare.job();
-        let start = thread_cpu_seconds();
-        evaluate_with(&job, &threads).map(|r| {
-            (
-                r,
-                thread_cpu_seconds() - start + threads.helper_cpu_seconds(),
-            )
-        })
-    })
-    .await;
+    let ran =
+        tokio::task::spawn_blocking(move || coevo_threads::evaluate_caught(&job, &spare)).await;
     match ran {
-        Ok(Ok((result, seconds))) => (Ok(convert::encode_result(&result)), seconds),
-        Ok(Err(e)) => (
-            Err(JobFailure::new(FailureKind::Evaluation, e.to_string())),
-            0.0,
+        Ok(Ok(evaluated)) => (
+            Ok(convert::encode_result(&evaluated.result)),
+            evaluated.cpu_seconds,
         ),
+        Ok(Err(failure)) => (Err(failure), 0.0),
+        // Outside the evaluation itself (the blocking task could not run or finish).
         Err(e) => (Err(JobFailure::new(FailureKind::Panic, e.to_string())), 0.0),
     }
-}
-
-/// The calling thread's CPU time so far (reported with each result, for the study's compute
-/// table).
-fn thread_cpu_seconds() -> f64 {
-    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
 }

@@ -18,9 +18,10 @@
 //! ([`JobThreads::helper_cpu_seconds`]), so the compute table still sums what a job cost.
 //!
 //! The worker's slots share one pool, and so do the coordinator's local threads (which are
-//! this crate's slots in all but the network: the coordinator links it for this module);
-//! `coevo eval --learn` runs its one job on a pool of its own.
+//! the worker's slots in all but the network); `coevo eval --learn` runs its one job on a
+//! pool of its own.
 
+use crate::thread_cpu_seconds;
 use coevo_common::evaluate::EpisodeRunner;
 use coevo_common::simulate::Episode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -211,11 +212,6 @@ impl EpisodeRunner for JobThreads {
     }
 }
 
-/// The calling thread's CPU time so far.
-fn thread_cpu_seconds() -> f64 {
-    cpu_time::ThreadTime::now().as_duration().as_secs_f64()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -352,11 +348,7 @@ mod tests {
             })
         }));
         let what = caught.expect_err("the panic reaches the job");
-        let text = what
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| what.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_default();
+        let text = crate::panic_message(&*what);
         assert!(text.contains("episode 4 breaks"), "{text}");
         assert_eq!(pool.busy(), 1);
     }
