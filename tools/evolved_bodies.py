@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The `evolved` set of `coevo bench`: bodies that evolution actually makes, from a study's
-database (README "Speed"; coordinator/data/README.md says how the committed set was made).
+database (docs/cli.md, "Speed: `coevo bench`"; coordinator/data/README.md says how the committed set was made).
 
     python3 tools/evolved_bodies.py STUDY.sqlite > coordinator/data/evolved-bodies.json
 

@@ -6,7 +6,8 @@
 //! A job's simulations within one RevDE batch are independent of each other, so
 //! [`evaluate_with`] hands each batch to an [`EpisodeRunner`], which may run them on any
 //! threads it has; it returns them in candidate order, and the result is the same bits
-//! whichever runner ran them ([`OneThread`] here; the worker's lends idle threads).
+//! whichever runner ran them ([`OneThread`] here; `coevo_threads::spare_threads` lends a
+//! machine's idle threads).
 
 use crate::SCIENCE_VERSION;
 use crate::body::tree::BodyTree;

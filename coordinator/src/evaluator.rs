@@ -28,10 +28,9 @@ use std::time::{Duration, Instant};
 /// What a thread does with a job.
 pub type EvalFn = Arc<dyn Fn(&Job) -> JobOutcome + Send + Sync>;
 
-pub use coevo_threads::evaluate_timed;
-
-/// The science for `threads` local threads: [`evaluate_timed`] with one pool of spare
-/// threads among them, a panic turned into a failure (`coevo_threads::evaluate_caught`).
+/// The science for `threads` local threads: `coevo_threads::evaluate_timed` with one pool
+/// of spare threads among them, a panic turned into a failure
+/// (`coevo_threads::evaluate_caught`).
 pub fn science(threads: usize) -> EvalFn {
     let spare = SpareThreads::new(threads);
     Arc::new(move |job: &Job| coevo_threads::evaluate_caught(job, &spare))

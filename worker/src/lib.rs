@@ -1,11 +1,10 @@
-//! # coevo-worker: a thin shell around `coevo_common::evaluate`
+//! # coevo-worker: a thin shell around `coevo_common::evaluate` (run by `coevo-threads`)
 //!
 //! Connects to a coordinator (with backoff, saying so when it cannot), registers, then runs
 //! `threads` evaluation slots until the coordinator's study is complete: one long poll asks
 //! for a job per idle slot; each slot evaluates its job on a blocking thread (with the threads
 //! of the idle slots lent to its RevDE batches: `coevo_threads::spare_threads`) and delivers
-//! the result or
-//! the failure, retrying until the coordinator answers.
+//! the result or the failure, retrying until the coordinator answers.
 //! Heartbeats list the jobs held, so their leases stay alive. On shutdown (SIGTERM) a
 //! notification drains it: it stops fetching, finishes and reports its jobs (or abandons them
 //! past the drain timeout), deregisters and returns. No science and no SQL here.

@@ -44,13 +44,14 @@ pub fn evaluate_caught(job: &Job, spare: &Arc<SpareThreads>) -> JobOutcome {
         .unwrap_or_else(|p| Err(JobFailure::new(FailureKind::Panic, panic_message(&*p))))
 }
 
-/// A panic's message (its payload as text; empty when it is neither `&str` nor `String`).
+/// A panic's message (its payload as text, or a placeholder when it is neither `&str` nor
+/// `String`).
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     payload
         .downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| payload.downcast_ref::<String>().cloned())
-        .unwrap_or_default()
+        .unwrap_or_else(|| "a panic whose payload is not text".to_string())
 }
 
 #[cfg(test)]
@@ -65,7 +66,7 @@ mod tests {
         let caught = std::panic::catch_unwind(|| panic!("formatted {n}")).unwrap_err();
         assert_eq!(panic_message(&*caught), "formatted 3");
         let caught = std::panic::catch_unwind(|| std::panic::panic_any(7u8)).unwrap_err();
-        assert_eq!(panic_message(&*caught), "");
+        assert_eq!(panic_message(&*caught), "a panic whose payload is not text");
     }
 
     #[test]
