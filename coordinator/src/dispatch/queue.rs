@@ -274,7 +274,10 @@ impl JobQueue {
         }
         self.order.clear();
         self.held.clear();
-        self.dropped.clear();
+        // The drops are kept: a job taken back at the deadline may be done by another worker
+        // and its batch over before its holder's next heartbeat, which must still hear it.
+        // (Each worker's set empties as it stops listing the jobs, and goes when it says
+        // goodbye; a lost worker's stays, for it may come back still holding the job.)
         for q in jobs {
             self.order.push_back(q.id);
             self.entries.insert(
@@ -486,6 +489,7 @@ impl JobQueue {
 
     /// Queues again every lease `worker` holds (it left or was lost); returns them.
     pub fn release(&mut self, worker: &str) -> Vec<JobId> {
+        self.dropped.remove(worker);
         let held = self.held_by(worker);
         for &id in &held {
             self.requeue(id);
@@ -1225,6 +1229,34 @@ mod tests {
             assert!(q.to_drop("a", &[0]).is_empty());
         }
         assert_eq!(q.state(0), Some(&JobState::Failed));
+    }
+
+    #[test]
+    fn a_drop_outlives_its_batch_until_the_holder_hears_it_or_leaves() {
+        let t0 = Instant::now();
+        let deadline = 60 * S;
+        let mut q = queue(2);
+        let l = q.lease("a", 1, t0, t0 + 1000 * deadline, || vec!["a", "b"]);
+        let job = l[0].id;
+        assert_eq!(
+            q.overdue(t0 + deadline + S, deadline, RULE, || owned(&["a", "b"]))
+                .len(),
+            1
+        );
+        // Another worker does the job and the batch ends before a's next heartbeat: the next
+        // batch is submitted, and a is still told.
+        q.submit(Vec::new());
+        assert_eq!(q.to_drop("a", &[job]), vec![job]);
+        // A worker that says goodbye takes its drops with it.
+        let mut q = queue(1);
+        let job = q.lease("a", 1, t0, t0 + 1000 * deadline, || vec!["a"])[0].id;
+        assert_eq!(
+            q.overdue(t0 + deadline + S, deadline, RULE, || owned(&["a"]))
+                .len(),
+            1
+        );
+        q.release("a");
+        assert!(q.to_drop("a", &[job]).is_empty());
     }
 
     #[test]
