@@ -5,8 +5,20 @@
 
 use crate::develop::DevelopConfig;
 use crate::learn::RevDeConfig;
-use crate::scene::layout::CollisionShapes;
 use serde::{Deserialize, Serialize};
+
+/// Which boxes are colliders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionShapes {
+    /// Every box collides.
+    Full,
+    /// Only the core, the bricks and each hinge's servo2 plate collide; the frame and servo1
+    /// boxes are mass and inertia only.
+    Plate,
+}
+
+crate::named_enum!(CollisionShapes, "collision shape set", { Full => "full", Plate => "plate" });
 
 /// Whether robot parts collide with each other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

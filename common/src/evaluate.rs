@@ -10,7 +10,7 @@
 //! machine's idle threads).
 
 use crate::SCIENCE_VERSION;
-use crate::body::tree::BodyTree;
+use crate::body::BodyTree;
 use crate::config::EvalConfig;
 use crate::develop::{QueryMechanism, develop};
 use crate::genotype::body::BodyGenotype;
@@ -325,7 +325,7 @@ pub fn evaluate_tree_with(
 pub fn placeholder(job: &Job) -> JobResult {
     let tree = develop(&job.body, job.query, &job.config.develop);
     let measures = crate::measures::traits::measure_placed(
-        &crate::body::grid::place(&tree).unwrap_or_default(),
+        &crate::body::grid::place(tree.root()).unwrap_or_default(),
         job.config.develop.max_modules,
     );
     JobResult {

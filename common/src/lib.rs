@@ -7,14 +7,27 @@
 //!
 //! ## Layout
 //!
+//! * [`evaluate`]: the crate's one entry point: a job (genotypes, configuration, seed) in, its
+//!   result (body, learned brain, fitnesses, measures) out.
+//! * [`outcome`]: what a job ended as, typed the same on every side: evaluated, or a failure
+//!   naming its kind.
+//! * [`config`]: the evaluation parameters, every key of docs/science.md with its default.
 //! * [`rng`]: the named random generator and the derivation of streams from seeds.
-//! * [`body`]: body trees (modules, faces, rotations, JSON) and their grid layout.
+//! * [`body`]: the modules, their grid layout and the checked body tree (JSON).
 //! * [`genotype`]: the CPPN body genome with NEAT operators, the body genotype, the brain.
 //! * [`develop`]: the query mechanisms (breadth-first search, random query).
 //! * [`controller`]: the CPG network.
+//! * [`scene`]: the physical robot: its boxes, links and joints, and the rapier3d world (the
+//!   only module that names rapier types).
+//! * [`simulate`]: one episode, closed loop or open loop, counted in steps.
+//! * [`task`]: point navigation: targets, steering, the fitness of a trajectory.
 //! * [`learn`]: RevDE as an ask/tell state machine.
+//! * [`evolve`]: the evolution operators: tournaments, survivors, one offspring.
 //! * [`measures`]: the morphological traits and the tree-edit distance.
+//! * [`mjcf`]: the robot as a MuJoCo MJCF model.
 //! * [`names`]: one table per enum for its names (`Display`, `FromStr`).
+//!
+//! No module is in a circle with another (`tests/tests/module_graph.rs` checks every crate).
 
 pub mod body;
 pub mod config;
@@ -27,6 +40,7 @@ pub mod learn;
 pub mod measures;
 pub mod mjcf;
 pub mod names;
+pub mod outcome;
 pub mod rng;
 pub mod scene;
 pub mod simulate;

@@ -2,9 +2,10 @@
 //! simulation (built from the same [`Layout`]), so any evolved robot can be loaded, checked
 //! and viewed in MuJoCo.
 
-use crate::body::tree::{BodyTree, TreeError};
+use crate::body::{BodyTree, TreeError};
+use crate::config::CollisionShapes;
 use crate::config::PhysicsConfig;
-use crate::scene::layout::{CollisionShapes, Layout, Mat3, Vec3, mat_vec};
+use crate::scene::layout::{Layout, Mat3, Vec3, mat_vec};
 use std::fmt::Write;
 
 fn transpose(m: &Mat3) -> Mat3 {

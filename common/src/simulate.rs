@@ -2,7 +2,7 @@
 //! control steps, the closed-loop steering, physics at `physics_hz`, the core's position
 //! sampled at `sample_hz`. Counts steps, never reads a clock.
 
-use crate::body::tree::BodyTree;
+use crate::body::BodyTree;
 use crate::config::EvalConfig;
 use crate::controller::cpg::Cpg;
 use crate::genotype::brain::{BrainLayout, LayoutError};

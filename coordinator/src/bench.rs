@@ -6,7 +6,6 @@
 //! cost per hinge count and, from the hinge distribution of everything that study's evolving
 //! runs evaluated, the projected CPU hours of one `paper`-preset run.
 
-use crate::evaluator::thread_cpu_seconds;
 use crate::robot_eval::sanity_json;
 use crate::robots::{by_name, random_brain};
 use coevo_common::body::BodyTree;
@@ -14,6 +13,7 @@ use coevo_common::config::EvalConfig;
 use coevo_common::evaluate::evaluate_tree;
 use coevo_common::genotype::brain::LayoutError;
 use coevo_common::simulate::{Probe, Robot, resimulate};
+use coevo_threads::thread_cpu_seconds;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
 
@@ -157,7 +157,7 @@ fn time_body(
         cpu.push(thread_cpu_seconds() - start);
         steps = e.episode.map_or(0, |e| e.steps);
     }
-    let cpu_median = crate::report::stats::median(&cpu).unwrap_or(0.0);
+    let cpu_median = coevo_report::stats::median(&cpu).unwrap_or(0.0);
     Ok(json!({
         "robot": name,
         "modules": tree.module_count(),
@@ -198,9 +198,9 @@ fn evolved(set: &EvolvedSet, config: &EvalConfig, runs: usize) -> Result<Value, 
         bodies.push(timed);
     }
     let all: Vec<f64> = by_hinges.values().flatten().copied().collect();
-    let median = |xs: &[f64]| crate::report::stats::median(xs).unwrap_or(f64::NAN);
+    let median = |xs: &[f64]| coevo_report::stats::median(xs).unwrap_or(f64::NAN);
     let rtf_of: BTreeMap<usize, f64> = by_hinges.iter().map(|(h, v)| (*h, median(v))).collect();
-    let paper = crate::experiment::config::Preset::Paper.config();
+    let paper = coevo_experiment::config::Preset::Paper.config();
     let robots = paper.population + paper.offspring * (paper.generations - 1);
     let simulations = paper.learning.budget();
     let episode = paper.task.sim_seconds;

@@ -15,11 +15,11 @@
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, service};
 use crate::evaluator::{Evaluator, QueueEvaluator};
-use crate::experiment::config::Preset;
-use crate::experiment::ea::{self, Individual};
 use crate::shutdown::StopSignal;
-use crate::storage::Store;
 use coevo_common::evaluate::placeholder;
+use coevo_experiment::config::Preset;
+use coevo_experiment::ea::{self, Individual};
+use coevo_store::Store;
 use serde_json::{Value, json};
 use std::io::BufRead;
 use std::time::{Duration, Instant};
@@ -184,7 +184,7 @@ pub fn run(
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
         0,
-        crate::evaluator::science(0),
+        coevo_threads::eval_fn::science(0),
         halt,
         Duration::from_secs(1),
     );

@@ -83,7 +83,7 @@ pub fn read_genome(path: &Path) -> Result<BodyGenotype, InspectError> {
 
 /// The measures of a tree with its cells, as `coevo body measures` prints them.
 pub fn measures_json(tree: &BodyTree, max_modules: usize) -> Value {
-    let placed = place(tree).expect("a BodyTree is placeable by construction");
+    let placed = place(tree.root()).expect("a BodyTree is placeable by construction");
     let mut obj = match serde_json::to_value(measure_placed(&placed, max_modules)) {
         Ok(Value::Object(o)) => o,
         _ => Map::new(),

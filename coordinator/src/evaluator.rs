@@ -3,8 +3,8 @@
 //! on a [`Dispatch`], from which the coordinator's own threads and any remote workers (through
 //! the gRPC service) take jobs; [`QueueEvaluator::local`] is the same without a server.
 //!
-//! What a thread runs is an [`EvalFn`]: the science ([`science`]) or, in tests of the driver,
-//! the dispatch and resume, [`synthetic`] results that cost microseconds. The local threads
+//! What a thread runs is a `coevo_threads::eval_fn::EvalFn`: the science or, in tests of the
+//! driver, the dispatch and resume, synthetic results that cost microseconds. The local threads
 //! lend themselves to each other's RevDE batches when they are idle, as a worker's slots do
 //! (`coevo_threads::spare_threads`; same bits).
 //!
@@ -17,59 +17,13 @@
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
 use crate::shutdown::StopSignal;
-use coevo_common::evaluate::{Job, placeholder};
-pub use coevo_proto::outcome::Evaluated;
-use coevo_proto::outcome::{FailureKind, JobFailure, JobOutcome};
-use coevo_threads::spare_threads::SpareThreads;
+use coevo_common::evaluate::Job;
+pub use coevo_common::outcome::Evaluated;
+use coevo_common::outcome::{FailureKind, JobFailure, JobOutcome};
+use coevo_threads::eval_fn::{EvalFn, science};
 use std::sync::Arc;
 use std::sync::mpsc::RecvTimeoutError;
 use std::time::{Duration, Instant};
-
-/// What a thread does with a job.
-pub type EvalFn = Arc<dyn Fn(&Job) -> JobOutcome + Send + Sync>;
-
-/// The science for `threads` local threads: `coevo_threads::evaluate_timed` with one pool
-/// of spare threads among them, a panic turned into a failure
-/// (`coevo_threads::evaluate_caught`).
-pub fn science(threads: usize) -> EvalFn {
-    let spare = SpareThreads::new(threads);
-    Arc::new(move |job: &Job| coevo_threads::evaluate_caught(job, &spare))
-}
-
-/// A synthetic result for tests of everything around the science: the body is developed
-/// and measured as usual (cheap), the fitnesses are a deterministic function of the job's
-/// bytes, no physics runs. A job whose seed is divisible by `fail_every` (0: never) fails
-/// with an evaluation error, like a body the science refuses.
-pub fn synthetic(fail_every: u64) -> EvalFn {
-    Arc::new(move |job: &Job| {
-        if fail_every > 0 && job.seed.is_multiple_of(fail_every) {
-            return Err(JobFailure::new(
-                FailureKind::Evaluation,
-                format!("synthetic failure (seed {})", job.seed),
-            ));
-        }
-        // Of what a worker is sent, so a job decoded from it gives the same digest.
-        let wire = coevo_proto::convert::encode_job(job);
-        let d = coevo_proto::convert::digest(&[&wire.json, &wire.rows_le_bytes(), &wire.brain]);
-        let mut result = placeholder(job);
-        // The inherited weights as the learned ones: a result that answers its job (the
-        // coordinator checks the count against the body's brain).
-        if let Ok(layout) = coevo_common::genotype::brain::BrainLayout::of(&result.tree) {
-            result.learned_weights = layout.extract(&job.brain);
-        }
-        result.pre_fitness = (d % 1000) as f64 / 1000.0;
-        result.post_fitness = result.pre_fitness + ((d >> 10) % 1000) as f64 / 1000.0;
-        result.invalid = false;
-        result.simulations = 1;
-        result.learning_curve = vec![result.pre_fitness, result.post_fitness];
-        Ok(Evaluated {
-            result,
-            cpu_seconds: 0.0,
-        })
-    })
-}
-
-pub use coevo_threads::thread_cpu_seconds;
 
 /// The machine's cores.
 pub fn available_threads() -> usize {

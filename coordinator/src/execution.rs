@@ -5,18 +5,18 @@
 //! until done or until the shutdown future resolves (then it stops leasing, waits up to the
 //! drain timeout for the jobs in flight, stores them and returns).
 
-use crate::cli::{ConfigArgs, ExecutionArgs};
 use crate::dispatch::auth::{self, AuthError};
 use crate::dispatch::queue::PoisonRule;
 use crate::dispatch::service::{self, TlsIdentity};
 use crate::dispatch::{Dispatch, DispatchConfig};
-use crate::evaluator::{self, EvalFn, QueueEvaluator};
-use crate::experiment::config::{ConfigError, ExperimentConfig, Preset};
-use crate::experiment::driver::{self, DriveSummary};
+use crate::driver::{self, DriveSummary};
+use crate::evaluator::{self, QueueEvaluator};
 use crate::progress::Progress;
 use crate::shutdown::StopSignal;
-use crate::storage::writer_lock::WriterLock;
-use crate::storage::{JournalMode, Store, StoreError};
+use coevo_experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_store::writer_lock::WriterLock;
+use coevo_store::{JournalMode, Store, StoreError};
+use coevo_threads::eval_fn::EvalFn;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -50,7 +50,7 @@ pub enum ExecutionError {
     Store(#[from] StoreError),
     /// The database is in use by another coordinator.
     #[error(transparent)]
-    InUse(#[from] crate::storage::writer_lock::LockError),
+    InUse(#[from] coevo_store::writer_lock::LockError),
     /// The listen address cannot be bound.
     #[error("cannot listen on {addr}: {source}")]
     Listen {
@@ -65,6 +65,53 @@ pub enum ExecutionError {
     /// The async runtime or the server failed.
     #[error("the coordinator's server: {0}")]
     Server(String),
+}
+
+/// An experiment command's settings as given (flags, or the `[dispatch]` table of a
+/// `--config` file), before validation; [`ExecutionConfig::try_from`] checks them. Plain data:
+/// the binary fills it from its command line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExecutionFlags {
+    /// Evaluation threads (None: every core).
+    pub threads: Option<usize>,
+    /// Print nothing but errors.
+    pub quiet: bool,
+    /// Serve remote workers on this address.
+    pub listen: Option<String>,
+    /// With a server: this machine's threads besides the workers (None: `threads`).
+    pub local_threads: Option<usize>,
+    /// The file holding the shared token.
+    pub token_file: Option<PathBuf>,
+    /// Serve a non-loopback address without a token.
+    pub insecure: bool,
+    /// How often workers heartbeat (ms).
+    pub heartbeat_interval_ms: Option<u64>,
+    /// When a lease or a silent worker is lost (ms).
+    pub lease_timeout_ms: Option<u64>,
+    /// Distinct workers a job may fail on before it is poison.
+    pub poison_workers: Option<usize>,
+    /// Failures in all before a job is poison.
+    pub poison_failures: Option<usize>,
+    /// Workers lost while holding a job before it is poison.
+    pub poison_crashes: Option<usize>,
+    /// How long a job failed by one worker alone waits for another (s).
+    pub poison_wait_secs: Option<u64>,
+    /// The job deadline (s; None: derived).
+    pub job_timeout_secs: Option<u64>,
+    /// How long a finished study waits for workers that may not have heard it (s).
+    pub linger_secs: Option<u64>,
+    /// At most this many connections open at once.
+    pub max_connections: Option<usize>,
+    /// How long a stop waits for the jobs in flight (s).
+    pub drain_timeout_secs: Option<u64>,
+    /// Serve Prometheus metrics at this address.
+    pub metrics_listen: Option<String>,
+    /// The database's journal.
+    pub journal_mode: Option<JournalMode>,
+    /// Serve over TLS with this certificate chain (PEM)...
+    pub tls_cert: Option<PathBuf>,
+    /// ... and this private key (PEM).
+    pub tls_key: Option<PathBuf>,
 }
 
 /// The coordinator's `[dispatch]` settings in a `--config` TOML file (flags override them).
@@ -95,8 +142,8 @@ pub struct DispatchFile {
 
 impl DispatchFile {
     /// Splits a `--config` file into its `[dispatch]` table and the rest (the experiment
-    /// configuration, as TOML text; empty when there is none).
-    pub fn split(text: &str) -> Result<(DispatchFile, Option<String>), ExecutionError> {
+    /// configuration's keys; None when there are none).
+    pub fn split(text: &str) -> Result<(DispatchFile, Option<toml::Table>), ExecutionError> {
         let mut value: toml::Table = toml::from_str(text)
             .map_err(|e| ConfigError::Parse(e.to_string().trim().to_string()))?;
         let dispatch = match value.remove("dispatch") {
@@ -105,12 +152,12 @@ impl DispatchFile {
                 ExecutionError::Setting(format!("[dispatch]: {}", e.to_string().trim()))
             })?,
         };
-        let rest = (!value.is_empty()).then(|| toml::to_string(&value).unwrap_or_default());
+        let rest = (!value.is_empty()).then_some(value);
         Ok((dispatch, rest))
     }
 
-    /// Fills the flags not given on the command line.
-    pub fn fill(&self, args: &mut ExecutionArgs) {
+    /// Fills the settings not given on the command line.
+    pub fn fill(&self, args: &mut ExecutionFlags) {
         args.heartbeat_interval_ms = args.heartbeat_interval_ms.or(self.heartbeat_interval_ms);
         args.lease_timeout_ms = args.lease_timeout_ms.or(self.lease_timeout_ms);
         args.poison_workers = args.poison_workers.or(self.poison_workers);
@@ -171,10 +218,10 @@ impl ExecutionConfig {
     }
 }
 
-impl TryFrom<&ExecutionArgs> for ExecutionConfig {
+impl TryFrom<&ExecutionFlags> for ExecutionConfig {
     type Error = ExecutionError;
 
-    fn try_from(a: &ExecutionArgs) -> Result<ExecutionConfig, ExecutionError> {
+    fn try_from(a: &ExecutionFlags) -> Result<ExecutionConfig, ExecutionError> {
         let defaults = DispatchConfig::default();
         let dispatch = DispatchConfig {
             heartbeat_interval: a
@@ -291,15 +338,26 @@ impl TryFrom<&ExecutionArgs> for ExecutionConfig {
     }
 }
 
+/// Where a new experiment's configuration comes from: a preset, the experiment keys of a
+/// `--config` file laid over it, and a seed that overrides both.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentSource {
+    /// The preset.
+    pub preset: Preset,
+    /// The `--config` file's keys other than `[dispatch]` (None: none).
+    pub keys: Option<toml::Table>,
+    /// The seed (None: the preset's or the file's).
+    pub seed: Option<u64>,
+}
+
 /// Creates the database of a new experiment from the preset, the `--config` file's
 /// experiment keys and `plan`, or (with `resume`) opens the stored one; in `journal` mode
 /// when given (a new database: WAL otherwise; a resumed one keeps its own), with a warning
 /// when the database is in WAL mode on a network file system. In WAL mode its checkpoints
-/// run on a thread of their own ([`crate::storage::checkpoint`]). The database is claimed
+/// run on a thread of their own ([`coevo_store::checkpoint`]). The database is claimed
 /// first ([`WriterLock`]): a second coordinator on it is refused, naming the first.
 pub fn open_experiment(
-    config: &ConfigArgs,
-    experiment_toml: Option<&str>,
+    source: &ExperimentSource,
     resume: bool,
     db: &Path,
     journal: Option<JournalMode>,
@@ -314,7 +372,7 @@ pub fn open_experiment(
         );
     }
     let mut store = if resume {
-        if experiment_toml.is_some() {
+        if source.keys.is_some() {
             return Err(ExecutionError::Setting(
                 "with --resume the stored configuration is kept: --config may hold only a [dispatch] table".into(),
             ));
@@ -325,10 +383,10 @@ pub fn open_experiment(
         }
         store
     } else {
-        create_experiment(config, experiment_toml, db, journal, plan)?
+        create_experiment(source, db, journal, plan)?
     };
     if store.in_wal_mode()?
-        && let Some(fs) = crate::storage::file_system::network_file_system(db)
+        && let Some(fs) = coevo_store::file_system::network_file_system(db)
     {
         tracing::warn!(
             db = %db.display(),
@@ -359,18 +417,16 @@ fn this_process() -> String {
 }
 
 fn create_experiment(
-    config: &ConfigArgs,
-    experiment_toml: Option<&str>,
+    source: &ExperimentSource,
     db: &Path,
     journal: Option<JournalMode>,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<Store, ExecutionError> {
-    let preset: Preset = config.preset.parse().map_err(ExecutionError::Setting)?;
-    let mut base = match experiment_toml {
-        Some(text) => ExperimentConfig::from_toml(preset, text)?,
-        None => preset.config(),
+    let mut base = match &source.keys {
+        Some(keys) => ExperimentConfig::from_table(source.preset, keys.clone())?,
+        None => source.preset.config(),
     };
-    if let Some(seed) = config.seed {
+    if let Some(seed) = source.seed {
         base.seed = seed;
     }
     let runs = plan(base)?;
@@ -428,7 +484,20 @@ pub fn run(
             crate::telemetry::install(listen)?
         };
         runtime.spawn(exporter);
-        runtime.spawn(crate::telemetry::follow(dispatch.clone()));
+        let followed = dispatch.clone();
+        runtime.spawn(crate::telemetry::follow(move || {
+            let s = followed.status();
+            crate::telemetry::Reading {
+                jobs: [s.jobs.queued, s.jobs.running, s.jobs.done, s.jobs.failed].map(|n| n as u64),
+                workers: s.workers.len() as u64,
+                worker_slots: s.workers.iter().map(|w| u64::from(w.slots)).sum(),
+                oldest_lease: s.oldest_lease,
+                lease_expiries: s.lost_leases.0,
+                leases_requeued: s.lost_leases.1,
+                result_mismatches: s.mismatches,
+                stalls: s.stalls,
+            }
+        }));
         tracing::info!(%listen, "metrics at http://{listen}/metrics");
     }
     let evaluator = QueueEvaluator::new(
@@ -665,16 +734,16 @@ async fn watch_capacity(dispatch: std::sync::Arc<Dispatch>, bound: SocketAddr, w
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
 
-    fn args(extra: &[&str]) -> Result<ExecutionConfig, ExecutionError> {
-        let mut v = vec!["coevo", "run", "--preset", "smoke"];
-        v.extend_from_slice(extra);
-        let cli = crate::cli::Cli::try_parse_from(v).expect("flags parse");
-        let crate::cli::Command::Run(r) = cli.command else {
-            unreachable!()
-        };
-        ExecutionConfig::try_from(&r.execution)
+    fn args(flags: ExecutionFlags) -> Result<ExecutionConfig, ExecutionError> {
+        ExecutionConfig::try_from(&flags)
+    }
+
+    fn listen(addr: &str) -> ExecutionFlags {
+        ExecutionFlags {
+            listen: Some(addr.into()),
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -736,30 +805,46 @@ mod tests {
     }
 
     #[test]
-    fn settings_are_validated_from_the_command_line() {
-        let c = args(&["--threads", "3"]).unwrap();
+    fn settings_are_validated() {
+        let c = args(ExecutionFlags {
+            threads: Some(3),
+            ..Default::default()
+        })
+        .unwrap();
         assert_eq!(c.local_threads, 3);
         assert!(c.server.is_none());
-        let c = args(&[
-            "--listen",
-            "127.0.0.1:0",
-            "--local-threads",
-            "0",
-            "--heartbeat-interval-ms",
-            "200",
-            "--lease-timeout-ms",
-            "1000",
-        ])
+        let c = args(ExecutionFlags {
+            local_threads: Some(0),
+            heartbeat_interval_ms: Some(200),
+            lease_timeout_ms: Some(1000),
+            ..listen("127.0.0.1:0")
+        })
         .unwrap();
         assert_eq!(c.local_threads, 0);
         assert_eq!(c.dispatch.heartbeat_interval, Duration::from_millis(200));
-        let e = args(&["--listen", "127.0.0.1:0", "--lease-timeout-ms", "100"]).unwrap_err();
+        let e = args(ExecutionFlags {
+            lease_timeout_ms: Some(100),
+            ..listen("127.0.0.1:0")
+        })
+        .unwrap_err();
         assert!(e.to_string().contains("lease_timeout_ms = 100"), "{e}");
-        let e = args(&["--listen", "0.0.0.0:0"]).unwrap_err();
+        let e = args(listen("0.0.0.0:0")).unwrap_err();
         assert!(e.to_string().contains("without a token"), "{e}");
-        assert!(args(&["--listen", "0.0.0.0:0", "--insecure"]).is_ok());
-        let e = args(&["--listen", "nowhere"]).unwrap_err();
+        assert!(
+            args(ExecutionFlags {
+                insecure: true,
+                ..listen("0.0.0.0:0")
+            })
+            .is_ok()
+        );
+        let e = args(listen("nowhere")).unwrap_err();
         assert!(e.to_string().contains("not an address"), "{e}");
+        let e = args(ExecutionFlags {
+            threads: Some(0),
+            ..Default::default()
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("--threads 0"), "{e}");
     }
 
     #[test]
@@ -770,26 +855,20 @@ mod tests {
         .unwrap();
         assert_eq!(d.lease_timeout_ms, Some(9000));
         assert_eq!(d.poison_workers, Some(3));
-        assert!(rest.unwrap().contains("population = 8"));
+        let rest = rest.unwrap();
+        assert_eq!(rest.len(), 1);
+        assert_eq!(rest["population"].as_integer(), Some(8));
         let e = DispatchFile::split("[dispatch]\nlease_timeout = 3\n").unwrap_err();
         assert!(e.to_string().contains("lease_timeout"), "{e}");
         let (_, rest) = DispatchFile::split("[dispatch]\ndrain_timeout_secs = 5\n").unwrap();
         assert!(rest.is_none());
         // Flags win over the file.
-        let cli = crate::cli::Cli::try_parse_from([
-            "coevo",
-            "run",
-            "--listen",
-            "127.0.0.1:0",
-            "--lease-timeout-ms",
-            "4000",
-        ])
-        .unwrap();
-        let crate::cli::Command::Run(mut r) = cli.command else {
-            unreachable!()
+        let mut flags = ExecutionFlags {
+            lease_timeout_ms: Some(4000),
+            ..listen("127.0.0.1:0")
         };
-        d.fill(&mut r.execution);
-        let c = ExecutionConfig::try_from(&r.execution).unwrap();
+        d.fill(&mut flags);
+        let c = ExecutionConfig::try_from(&flags).unwrap();
         assert_eq!(c.dispatch.lease_timeout, Duration::from_millis(4000));
         assert_eq!(c.dispatch.poison.workers, 3);
     }

@@ -2,7 +2,6 @@
 //! fitness, where it ended, the physical sanity figures and what it cost.
 
 use crate::body_inspect::{InspectError, read_tree};
-use crate::evaluator::thread_cpu_seconds;
 use crate::robots::random_brain;
 use coevo_common::body::BodyTree;
 use coevo_common::config::EvalConfig;
@@ -12,8 +11,9 @@ use coevo_common::rng::{Purpose, Seed, StreamId, derive_seed};
 use coevo_common::scene::Sanity;
 use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate, simulate_open_loop};
 use coevo_threads::spare_threads::SpareThreads;
+use coevo_threads::thread_cpu_seconds;
 use serde_json::{Value, json};
-use std::io::Write;
+
 use std::path::{Path, PathBuf};
 
 /// Why `coevo eval` failed.
@@ -28,6 +28,9 @@ pub enum EvalCommandError {
     /// The body cannot be laid out.
     #[error(transparent)]
     Layout(#[from] LayoutError),
+    /// The replay page could not be made.
+    #[error(transparent)]
+    Page(#[from] coevo_report::replay_page::PageError),
     /// The trajectory file could not be written.
     #[error("cannot write {}", path.display())]
     Write {
@@ -86,21 +89,12 @@ pub fn sanity_json(s: &Sanity) -> Value {
 
 /// Writes samples as CSV: t, x, y, z, yaw.
 pub fn write_trajectory(path: &Path, episode: &Episode) -> Result<(), EvalCommandError> {
-    let err = |source| EvalCommandError::Write {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(err)?);
-    writeln!(f, "t,x,y,z,yaw").map_err(err)?;
-    for s in &episode.samples {
-        writeln!(
-            f,
-            "{},{},{},{},{}",
-            s.t, s.position[0], s.position[1], s.position[2], s.yaw
-        )
-        .map_err(err)?;
-    }
-    f.flush().map_err(err)
+    coevo_report::replay::write_trajectory(path, episode).map_err(|source| {
+        EvalCommandError::Write {
+            path: path.to_path_buf(),
+            source,
+        }
+    })
 }
 
 /// Reads a servo-target CSV as `coevo replay --targets` writes it: `#` lines are comments,
@@ -254,7 +248,7 @@ pub fn run(options: &EvalOptions) -> Result<Value, EvalCommandError> {
                 options.tree.display(),
                 if learned { "learned" } else { "random" }
             );
-            Some(crate::replay::write_page(
+            Some(coevo_report::replay_page::write_page(
                 path, &tree, &weights, &config, &title,
             )?)
         }

@@ -19,10 +19,8 @@
 //!
 //! Without `--metrics-listen` no recorder is installed and the macros cost next to nothing.
 
-use crate::dispatch::Dispatch;
 use metrics::{Unit, counter, describe_counter, describe_gauge, gauge};
 use std::net::SocketAddr;
-use std::sync::Arc;
 use std::time::Duration;
 
 /// Why the metrics endpoint could not be set up.
@@ -96,25 +94,45 @@ fn describe() {
     describe_counter!("coevo_stalls_total", "Stalls of the coordinator survived.");
 }
 
-/// Copies the dispatch's state into the gauges and counters once a second, forever.
-pub async fn follow(dispatch: Arc<Dispatch>) {
+/// What the gauges and the dispatch's own counters read at one moment (the caller reads
+/// them from the dispatch; this module knows nothing of it).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    /// Jobs of the current batch queued, running, done and failed.
+    pub jobs: [u64; 4],
+    /// Connected remote workers.
+    pub workers: u64,
+    /// Their evaluation slots.
+    pub worker_slots: u64,
+    /// The age of the oldest lease.
+    pub oldest_lease: Duration,
+    /// Leases lost to an expiry or a silent worker, so far.
+    pub lease_expiries: u64,
+    /// Leases given back to the queue for any reason, so far.
+    pub leases_requeued: u64,
+    /// Duplicate results that differed, so far.
+    pub result_mismatches: u64,
+    /// Stalls survived, so far.
+    pub stalls: u64,
+}
+
+/// Copies `read()` into the gauges and counters once a second, forever.
+pub async fn follow(read: impl Fn() -> Reading) {
     loop {
-        let s = dispatch.status();
-        for (state, n) in [
-            ("queued", s.jobs.queued),
-            ("running", s.jobs.running),
-            ("done", s.jobs.done),
-            ("failed", s.jobs.failed),
-        ] {
+        let r = read();
+        for (state, n) in ["queued", "running", "done", "failed"]
+            .into_iter()
+            .zip(r.jobs)
+        {
             gauge!("coevo_jobs", "state" => state).set(n as f64);
         }
-        gauge!("coevo_workers").set(s.workers.len() as f64);
-        gauge!("coevo_oldest_lease_seconds").set(s.oldest_lease.as_secs_f64());
-        gauge!("coevo_worker_slots").set(s.workers.iter().map(|w| f64::from(w.slots)).sum::<f64>());
-        counter!("coevo_lease_expiries_total").absolute(s.lost_leases.0);
-        counter!("coevo_leases_requeued_total").absolute(s.lost_leases.1);
-        counter!("coevo_result_mismatches_total").absolute(s.mismatches);
-        counter!("coevo_stalls_total").absolute(s.stalls);
+        gauge!("coevo_workers").set(r.workers as f64);
+        gauge!("coevo_oldest_lease_seconds").set(r.oldest_lease.as_secs_f64());
+        gauge!("coevo_worker_slots").set(r.worker_slots as f64);
+        counter!("coevo_lease_expiries_total").absolute(r.lease_expiries);
+        counter!("coevo_leases_requeued_total").absolute(r.leases_requeued);
+        counter!("coevo_result_mismatches_total").absolute(r.result_mismatches);
+        counter!("coevo_stalls_total").absolute(r.stalls);
         tokio::time::sleep(Duration::from_secs(1)).await;
     }
 }

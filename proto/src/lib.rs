@@ -8,8 +8,8 @@
 //!
 //! * [`v1`]: the generated messages, client and server.
 //! * [`convert`]: wire bytes to and from `Job` and `JobResult`, with validation.
-//! * [`outcome`]: the typed outcome of a job ([`outcome::Evaluated`] or
-//!   [`outcome::JobFailure`]), the same on the worker, the wire, the dispatch and in storage.
+//! * [`outcome`]: the wire form of a job's typed outcome (`coevo_common::outcome`: the same
+//!   on the worker, the wire, the dispatch and in storage).
 
 /// The generated code of package `coevo.v1`.
 #[allow(missing_docs, clippy::all, clippy::pedantic)]

@@ -1,136 +1,43 @@
-//! The outcome of one job, typed the same way on every side: a worker makes it, the wire
-//! carries it ([`JobFailure::to_wire`], [`JobFailure::from_wire`]), the coordinator's dispatch
-//! counts it, the driver stores it (its [`Display`](std::fmt::Display) form, read back with
-//! [`FromStr`](std::str::FromStr)). A finished job is an [`Evaluated`]; one that could not be
-//! finished is a [`JobFailure`] naming its [`FailureKind`].
+//! The wire form of a job's outcome (`coevo_common::outcome`): a failure to and from its
+//! `v1::Failure` message, an unknown kind refused.
 
 use crate::convert::WireError;
 use crate::v1;
-use coevo_common::evaluate::JobResult;
-use std::fmt;
-use std::str::FromStr;
+use coevo_common::outcome::JobFailure;
 
-/// A finished evaluation: its result and the CPU seconds of the thread that computed it.
-#[derive(Debug, Clone)]
-pub struct Evaluated {
-    /// What the job produced.
-    pub result: JobResult,
-    /// CPU seconds the evaluation took on the thread (local or remote) that ran it
-    /// (bookkeeping for the report's compute table; never part of a result or the export).
-    pub cpu_seconds: f64,
-}
-
-/// What one job ended as.
-pub type JobOutcome = Result<Evaluated, JobFailure>;
-
-/// Why an attempt at a job failed. Only failures that somebody reports count toward a job's
-/// poison limit; a lease lost to the network is not a failure (the job is simply queued
-/// again, see the coordinator's dispatch).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FailureKind {
-    /// The worker could not decode the job it was given.
-    InvalidJob,
-    /// The science refused the job (`coevo_common::evaluate::EvalError`): deterministic.
-    Evaluation,
-    /// The evaluation panicked.
-    Panic,
-    /// The coordinator could not accept the worker's result (it failed validation).
-    InvalidResult,
-    /// No result within the job deadline: the lease was taken back (a hang is a failure).
-    Timeout,
-    /// The worker was lost (silent past the lease timeout) while it held the job: a job that
-    /// kills its worker (out of memory, a stack overflow, a crash in native code) looks so.
-    Crash,
-}
-
-coevo_common::named_enum!(FailureKind, "failure kind", {
-    InvalidJob => "invalid_job",
-    Evaluation => "evaluation",
-    Panic => "panic",
-    InvalidResult => "invalid_result",
-    Timeout => "timeout",
-    Crash => "crash",
-});
-
-/// A failed job, or one failed attempt at it.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct JobFailure {
-    /// What kind of failure.
-    pub kind: FailureKind,
-    /// What went wrong, in words.
-    pub message: String,
-}
-
-impl JobFailure {
-    /// A failure of `kind`.
-    pub fn new(kind: FailureKind, message: impl Into<String>) -> JobFailure {
-        JobFailure {
-            kind,
-            message: message.into(),
-        }
-    }
-
-    /// The wire form.
-    pub fn to_wire(&self) -> v1::Failure {
-        v1::Failure {
-            kind: self.kind.name().to_string(),
-            message: self.message.clone(),
-        }
-    }
-
-    /// Reads the wire form; an unknown kind is refused.
-    pub fn from_wire(f: &v1::Failure) -> Result<JobFailure, WireError> {
-        let kind = f.kind.parse().map_err(|message| WireError::Invalid {
-            what: "failure",
-            message,
-        })?;
-        Ok(JobFailure::new(kind, f.message.clone()))
+/// The wire form of `failure`.
+pub fn failure_to_wire(failure: &JobFailure) -> v1::Failure {
+    v1::Failure {
+        kind: failure.kind.name().to_string(),
+        message: failure.message.clone(),
     }
 }
 
-impl fmt::Display for JobFailure {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.kind, self.message)
-    }
-}
-
-impl std::error::Error for JobFailure {}
-
-impl FromStr for JobFailure {
-    type Err = String;
-
-    /// Reads the [`Display`](fmt::Display) form back. Text stored before failures were typed
-    /// (no known kind in front) reads as an evaluation failure with the whole text as message.
-    fn from_str(s: &str) -> Result<JobFailure, String> {
-        Ok(match s.split_once(": ") {
-            Some((kind, message)) if kind.parse::<FailureKind>().is_ok() => {
-                JobFailure::new(kind.parse()?, message)
-            }
-            _ => JobFailure::new(FailureKind::Evaluation, s),
-        })
-    }
+/// Reads the wire form of a failure; an unknown kind is refused.
+pub fn failure_from_wire(f: &v1::Failure) -> Result<JobFailure, WireError> {
+    let kind = f.kind.parse().map_err(|message| WireError::Invalid {
+        what: "failure",
+        message,
+    })?;
+    Ok(JobFailure::new(kind, f.message.clone()))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use coevo_common::outcome::FailureKind;
 
     #[test]
-    fn failures_survive_the_wire_and_storage() {
+    fn failures_survive_the_wire() {
         for kind in FailureKind::ALL {
             let f = JobFailure::new(kind, "the body has 11 modules: over the limit");
-            assert_eq!(JobFailure::from_wire(&f.to_wire()).unwrap(), f);
-            assert_eq!(f.to_string().parse::<JobFailure>().unwrap(), f);
+            assert_eq!(failure_from_wire(&failure_to_wire(&f)).unwrap(), f);
         }
-        let e = JobFailure::from_wire(&v1::Failure {
+        let e = failure_from_wire(&v1::Failure {
             kind: "gremlins".into(),
             message: String::new(),
         })
         .unwrap_err();
         assert!(e.to_string().contains("gremlins"), "{e}");
-        // Free text from an older database.
-        let old: JobFailure = "failed after 3 attempt(s): x".parse().unwrap();
-        assert_eq!(old.kind, FailureKind::Evaluation);
-        assert_eq!(old.message, "failed after 3 attempt(s): x");
     }
 }

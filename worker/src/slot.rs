@@ -11,7 +11,7 @@
 
 use crate::report::{Delivery, deliver};
 use crate::session::{Session, fatal};
-use coevo_proto::outcome::{FailureKind, JobFailure};
+use coevo_common::outcome::{FailureKind, JobFailure};
 use coevo_proto::v1::{FetchJobsRequest, LeasedJob, ReportResultRequest, report_result_request};
 use coevo_proto::{RESULT_FORMAT, convert};
 use coevo_threads::spare_threads::SpareThreads;
@@ -214,7 +214,9 @@ async fn run_job(
         attempt: leased.attempt,
         outcome: Some(match outcome {
             Ok(bytes) => report_result_request::Outcome::Result(bytes),
-            Err(failure) => report_result_request::Outcome::Failure(failure.to_wire()),
+            Err(failure) => report_result_request::Outcome::Failure(
+                coevo_proto::outcome::failure_to_wire(&failure),
+            ),
         }),
         result_format: RESULT_FORMAT,
         cpu_seconds,

@@ -6,7 +6,7 @@
 //! right-handed); its cell is the parent's cell plus its forward vector. All arithmetic is on
 //! integer vectors, so it is exact.
 
-use crate::body::tree::{BodyTree, Face, Module, ModuleType, TreeError, child_path};
+use crate::body::module::{Face, Module, ModuleType, TreeError, child_path};
 
 /// An integer grid cell (x, y, z) in the core's frame.
 pub type Cell = [i32; 3];
@@ -80,14 +80,14 @@ pub fn step(cell: Cell, dir: Axis) -> Cell {
     [cell[0] + dir[0], cell[1] + dir[1], cell[2] + dir[2]]
 }
 
-/// Places every module of `tree` on the grid, in depth-first pre-order with children in
+/// Places every module of the tree under `root` on the grid, in depth-first pre-order with children in
 /// canonical face order (the canonical module order). Fails, naming the path, when two
 /// modules share a cell.
-pub fn place(tree: &BodyTree) -> Result<Vec<Placed>, TreeError> {
-    let mut out = Vec::with_capacity(tree.module_count());
+pub fn place(root: &Module) -> Result<Vec<Placed>, TreeError> {
+    let mut out = Vec::with_capacity(root.count());
     let mut seen = std::collections::BTreeMap::new();
     visit(
-        tree.root(),
+        root,
         String::new(),
         [0, 0, 0],
         ([1, 0, 0], [0, 0, 1]),
@@ -115,7 +115,7 @@ fn visit(
             path,
             problem: format!(
                 "cell {cell:?} is already occupied by {}",
-                crate::body::tree::display_path(other)
+                crate::body::module::display_path(other)
             ),
         });
     }

@@ -1,7 +1,10 @@
-//! The robot body: the tree of modules ([`tree`]) and its layout on the integer grid ([`grid`]).
+//! The robot body: its modules ([`module`]), their layout on the integer grid ([`grid`]), and
+//! the checked tree of them ([`tree`]).
 
 pub mod grid;
+pub mod module;
 pub mod tree;
 
 pub use grid::{Cell, Placed, place};
-pub use tree::{BodyTree, Face, Module, ModuleType, TreeError};
+pub use module::{Face, Module, ModuleType, TreeError};
+pub use tree::BodyTree;

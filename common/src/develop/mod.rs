@@ -10,7 +10,7 @@ mod bfs;
 mod random;
 
 use crate::body::grid::{Axis, Cell, child_frame, step};
-use crate::body::tree::{BodyTree, Face, Module, ModuleType};
+use crate::body::{BodyTree, Face, Module, ModuleType};
 use crate::genotype::body::BodyGenotype;
 use crate::genotype::cppn::CompiledCppn;
 use serde::{Deserialize, Serialize};

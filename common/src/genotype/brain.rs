@@ -8,7 +8,7 @@
 //! connection to a hinge in the same (x, y) column.
 
 use crate::body::grid::{Placed, place};
-use crate::body::tree::{BodyTree, ModuleType};
+use crate::body::{BodyTree, ModuleType};
 use crate::rng::{chance, gaussian, normal};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -278,7 +278,7 @@ fn le_f64(c: &[u8]) -> f64 {
 pub enum LayoutError {
     /// The tree itself is invalid.
     #[error(transparent)]
-    Tree(#[from] crate::body::tree::TreeError),
+    Tree(#[from] crate::body::TreeError),
     /// A hinge lies outside the 21 x 21 brain grid.
     #[error("the hinge at `{path}` is at ({x}, {y}), outside the brain grid (x, y in [-10, 10])")]
     OutsideGrid {
@@ -339,7 +339,7 @@ pub struct BrainLayout {
 impl BrainLayout {
     /// The layout of `tree`.
     pub fn of(tree: &BodyTree) -> Result<BrainLayout, LayoutError> {
-        let placed = place(tree)?;
+        let placed = place(tree.root())?;
         BrainLayout::from_placed(&placed)
     }
 

@@ -2,7 +2,7 @@
 //! C / B / H, an `e` leaf for every empty face, children in canonical face order, rotation not
 //! labelled, unit costs; computed with Zhang and Shasha's algorithm.
 
-use crate::body::tree::{BodyTree, Module};
+use crate::body::{BodyTree, Module};
 
 /// A body as a postorder-numbered labelled tree.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -2,7 +2,7 @@
 //! them, all pure functions of the tree and its grid cells.
 
 use crate::body::grid::{Cell, Placed, place};
-use crate::body::tree::{BodyTree, ModuleType, TreeError};
+use crate::body::{BodyTree, ModuleType, TreeError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -92,7 +92,7 @@ fn ratio(num: usize, den: usize) -> f64 {
 
 /// The measures of `tree`, with `max_modules` for the relative size.
 pub fn measure(tree: &BodyTree, max_modules: usize) -> Result<Measures, TreeError> {
-    Ok(measure_placed(&place(tree)?, max_modules))
+    Ok(measure_placed(&place(tree.root())?, max_modules))
 }
 
 /// The measures of a placed body.

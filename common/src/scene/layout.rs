@@ -4,7 +4,8 @@
 //! built from it, so they cannot disagree.
 
 use crate::body::grid::{Axis, Placed, place};
-use crate::body::tree::{BodyTree, ModuleType, TreeError};
+use crate::body::{BodyTree, ModuleType, TreeError};
+use crate::config::CollisionShapes;
 use serde::{Deserialize, Serialize};
 
 /// Core box size (m).
@@ -37,19 +38,6 @@ pub const SERVO2_MASS: f64 = 0.020;
 pub const SERVO2_OFFSET: f64 = 0.03015;
 /// The hinge's child face beyond the servo origin (m).
 pub const HINGE_CHILD_OFFSET: f64 = 0.03115;
-
-/// Which boxes are colliders.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CollisionShapes {
-    /// Every box collides.
-    Full,
-    /// Only the core, the bricks and each hinge's servo2 plate collide; the frame and servo1
-    /// boxes are mass and inertia only.
-    Plate,
-}
-
-crate::named_enum!(CollisionShapes, "collision shape set", { Full => "full", Plate => "plate" });
 
 /// What a box is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -208,7 +196,7 @@ fn half(size: [f64; 3]) -> Vec3 {
 impl Layout {
     /// The layout of `tree` with the given collision shapes.
     pub fn of(tree: &BodyTree, shapes: CollisionShapes) -> Result<Layout, TreeError> {
-        let placed = place(tree)?;
+        let placed = place(tree.root())?;
         Ok(Layout::from_placed(&placed, shapes))
     }
 
@@ -365,7 +353,7 @@ impl Layout {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::body::tree::{Face, Module};
+    use crate::body::{Face, Module};
 
     #[test]
     fn a_hinge_on_the_front_matches_revolve2s_model() {

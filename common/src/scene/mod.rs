@@ -4,5 +4,6 @@
 pub mod layout;
 pub mod world;
 
-pub use layout::{CollisionShapes, Layout};
+pub use crate::config::CollisionShapes;
+pub use layout::Layout;
 pub use world::{Sanity, Scene};

@@ -45,7 +45,7 @@ fn both_mechanisms_are_deterministic_and_within_limits() {
                 tree.module_count()
             );
             // place() rejects two modules in one cell.
-            let placed = place(&tree).expect("no two modules in one cell");
+            let placed = place(tree.root()).expect("no two modules in one cell");
             let cells: BTreeSet<_> = placed.iter().map(|p| p.cell).collect();
             assert_eq!(cells.len(), placed.len());
             let m = measure(&tree, 10).unwrap();
@@ -169,7 +169,7 @@ fn random_query_picks_among_all_open_sockets_uniformly() {
         assert_eq!(tree.module_count(), 4);
         let m = measure(&tree, 10).unwrap();
         chains += usize::from(m.leaves == 1);
-        let placed = place(&tree).unwrap();
+        let placed = place(tree.root()).unwrap();
         *first_face.entry(placed[1].cell).or_insert(0) += 1;
     }
     let share = chains as f64 / n as f64;

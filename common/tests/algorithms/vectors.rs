@@ -37,7 +37,7 @@ fn there_are_thirty_reference_bodies() {
 #[test]
 fn grid_cells_match_revolve2() {
     for (name, tree, reference) in bodies() {
-        let ours: BTreeMap<String, [i32; 3]> = place(&tree)
+        let ours: BTreeMap<String, [i32; 3]> = place(tree.root())
             .unwrap()
             .into_iter()
             .map(|p| (p.path, p.cell))

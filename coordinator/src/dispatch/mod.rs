@@ -16,12 +16,13 @@ pub mod registry;
 pub mod service;
 
 use coevo_common::evaluate::Job;
+use coevo_common::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
 use coevo_proto::convert;
-use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
+pub use queue::LOCAL_WORKER;
 use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome, WireJob};
 pub use queue::{JobId, Lease, WorkerId};
 use registry::WorkerRegistry;
-pub use registry::{LOCAL_WORKER, WorkerSummary};
+pub use registry::WorkerSummary;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -67,6 +68,18 @@ impl Default for DispatchConfig {
 }
 
 impl DispatchConfig {
+    /// The default settings with workers heartbeating every `heartbeat` and a lease lost
+    /// after six missed heartbeats, never under the default 3 s (what `coevo bench-dispatch`
+    /// runs with).
+    pub fn with_heartbeat(heartbeat: Duration) -> DispatchConfig {
+        let defaults = DispatchConfig::default();
+        DispatchConfig {
+            heartbeat_interval: heartbeat,
+            lease_timeout: (heartbeat * 6).max(defaults.lease_timeout),
+            ..defaults
+        }
+    }
+
     /// Checks the settings, naming the key.
     pub fn validate(&self) -> Result<(), String> {
         let hb = self.heartbeat_interval.as_millis();

@@ -17,7 +17,7 @@
 //!   difference is nondeterminism, reported with both workers' names.
 
 use coevo_common::evaluate::Job;
-use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
+use coevo_common::outcome::{Evaluated, FailureKind, JobFailure};
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -27,6 +27,9 @@ pub type JobId = u64;
 
 /// A registered worker's id.
 pub type WorkerId = String;
+
+/// The name of the coordinator's own evaluation threads (never reaped, never heartbeats).
+pub const LOCAL_WORKER: &str = "local";
 
 /// The wire form of a job: what a worker is sent (its JSON and the brain rows its body reads;
 /// shared: a lease, and the answer that carries it, hold the same bytes), and the whole
@@ -655,9 +658,8 @@ impl JobQueue {
             && !reported.is_empty()
             && (workers.len() >= rule.workers
                 || (nobody_left && (deterministic || reported.len() >= rule.failures)));
-        let alone = workers.len() < rule.workers
-            && workers.len() == 1
-            && workers[0] != super::registry::LOCAL_WORKER;
+        let alone =
+            workers.len() < rule.workers && workers.len() == 1 && workers[0] != LOCAL_WORKER;
         if by_failures
             && alone
             && !rule.wait.is_zero()
@@ -791,7 +793,7 @@ impl JobQueue {
                     leased_at,
                     ..
                 } if now.saturating_duration_since(*leased_at) > deadline
-                    && worker != super::registry::LOCAL_WORKER =>
+                    && worker != LOCAL_WORKER =>
                 {
                     Some((*id, worker.clone(), *attempt))
                 }
@@ -903,7 +905,7 @@ mod tests {
 
     fn job(seed: u64) -> QueuedJob {
         let (candidates, _) =
-            crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
+            coevo_experiment::ea::initial(&coevo_experiment::config::Preset::Smoke.config());
         let job = candidates[seed as usize % candidates.len()].job.clone();
         QueuedJob::new(seed, seed as usize, WireJob::of(&job))
     }
@@ -1384,7 +1386,7 @@ mod tests {
         ));
         // The coordinator's own threads are this build's: no wait for them.
         let mut q = queue(1);
-        let local = super::super::registry::LOCAL_WORKER;
+        let local = super::super::queue::LOCAL_WORKER;
         let l = q.lease(local, 1, t0, t0 + S, || vec![local]);
         assert!(matches!(
             q.fail(local, 0, l[0].attempt, refused, rule, &[local], t0),

@@ -3,12 +3,9 @@
 //! and who was lost without saying goodbye (they may come back). Pure state with time passed
 //! in; the reaper in [`super::Dispatch::reap`] decides with it who is lost.
 
-use super::queue::WorkerId;
+use super::queue::{LOCAL_WORKER, WorkerId};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
-
-/// The name of the coordinator's own evaluation threads (never reaped, never heartbeats).
-pub const LOCAL_WORKER: &str = "local";
 
 /// One registered worker.
 #[derive(Debug, Clone, PartialEq)]

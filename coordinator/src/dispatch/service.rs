@@ -4,7 +4,7 @@
 
 use super::auth::TokenCheck;
 use super::{Dispatch, DispatchError};
-use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure};
+use coevo_common::outcome::{Evaluated, FailureKind, JobFailure};
 use coevo_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
 use coevo_proto::v1::{
     DeregisterRequest, DeregisterResponse, FetchJobsRequest, FetchJobsResponse, HeartbeatRequest,
@@ -200,7 +200,7 @@ impl CoordinatorService {
                 }
             }
             Some(report_result_request::Outcome::Failure(f)) => {
-                let failure = JobFailure::from_wire(&f)
+                let failure = coevo_proto::outcome::failure_from_wire(&f)
                     .map_err(|e| Status::invalid_argument(e.to_string()))?;
                 self.dispatch
                     .report_failure(&r.worker_id, r.job_id, r.attempt, failure)?

@@ -2,14 +2,14 @@
 //! heartbeats, results from anyone, poison jobs, stall grace, draining.
 
 use super::*;
-use crate::evaluator::synthetic;
-use coevo_proto::outcome::FailureKind;
+use coevo_common::outcome::FailureKind;
+use coevo_threads::eval_fn::synthetic;
 
 const V: (u32, u32) = (coevo_proto::PROTOCOL_VERSION, coevo_common::SCIENCE_VERSION);
 
 fn batch(n: usize) -> Vec<BatchJob<'static>> {
     let (candidates, _) =
-        crate::experiment::ea::initial(&crate::experiment::config::Preset::Smoke.config());
+        coevo_experiment::ea::initial(&coevo_experiment::config::Preset::Smoke.config());
     // The batch borrows its jobs; a test's few candidates live as long as the process.
     let candidates: &'static [_] = Vec::leak(candidates);
     candidates

@@ -7,13 +7,14 @@
 use coevo_common::rng::{below, from_u64, uniform};
 use coevo_coordinator::dispatch::queue::{PoisonRule, decode_wire};
 use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, DispatchError, Lease};
-use coevo_coordinator::evaluator::{QueueEvaluator, synthetic};
-use coevo_coordinator::experiment::config::{ExperimentConfig, Preset};
-use coevo_coordinator::experiment::driver::{self, DriveSummary};
-use coevo_coordinator::export;
+use coevo_coordinator::driver::{self, DriveSummary};
+use coevo_coordinator::evaluator::QueueEvaluator;
 use coevo_coordinator::progress::{Progress, ProgressMode};
 use coevo_coordinator::shutdown::StopSignal;
-use coevo_coordinator::storage::Store;
+use coevo_experiment::config::{ExperimentConfig, Preset};
+use coevo_report::export;
+use coevo_store::Store;
+use coevo_threads::eval_fn::synthetic;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -372,7 +373,9 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
                 Ok(e) => report_result_request::Outcome::Result(
                     coevo_proto::convert::encode_result(&e.result),
                 ),
-                Err(f) => report_result_request::Outcome::Failure(f.to_wire()),
+                Err(f) => report_result_request::Outcome::Failure(
+                    coevo_proto::outcome::failure_to_wire(&f),
+                ),
             };
             let ack = c
                 .report_result(ReportResultRequest {
@@ -426,7 +429,7 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
 fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
     use coevo_coordinator::dispatch::BatchJob;
     use coevo_coordinator::evaluator::{Evaluator, MAX_GROUP};
-    use coevo_coordinator::experiment::ea::{self, Individual};
+    use coevo_experiment::ea::{self, Individual};
     let mut c = config();
     c.population = 700;
     let (candidates, _) = ea::initial(&c);

@@ -7,15 +7,17 @@
 //!
 //! ## Layout
 //!
+//! * [`eval_fn`]: what a thread does with a job: the science, or synthetic results for tests;
 //! * [`spare_threads`]: the pool of a machine's evaluation threads, and the episodes of a
 //!   batch run on the idle ones (same bits however many);
 //! * this file: [`thread_cpu_seconds`], [`evaluate_timed`], [`evaluate_caught`],
 //!   [`panic_message`].
 
+pub mod eval_fn;
 pub mod spare_threads;
 
 use coevo_common::evaluate::{Job, evaluate_with};
-use coevo_proto::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
+use coevo_common::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
 use spare_threads::SpareThreads;
 use std::sync::Arc;
 

@@ -139,8 +139,14 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 impl ExperimentConfig {
     /// `text` (TOML) laid over `preset`, validated.
     pub fn from_toml(preset: Preset, text: &str) -> Result<ExperimentConfig, ConfigError> {
-        let over: toml::Value =
+        let over: toml::Table =
             toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        ExperimentConfig::from_table(preset, over)
+    }
+
+    /// The keys of `over` (a parsed TOML table) laid over `preset`, validated.
+    pub fn from_table(preset: Preset, over: toml::Table) -> Result<ExperimentConfig, ConfigError> {
+        let over = toml::Value::Table(over);
         let mut base = toml::Value::try_from(preset.config())
             .map_err(|e| ConfigError::Parse(e.to_string()))?;
         merge(&mut base, over);

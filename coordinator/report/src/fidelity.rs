@@ -17,12 +17,12 @@
 //! floor and the reference's own error. Ratios and counts "within 10%" mislead near zero
 //! fitness; they are not reported.
 
-use crate::experiment::ea::Individual;
-use crate::report::stats::{median, quantile, spearman};
-use crate::storage::{RunRecord, Store, StoreError};
+use crate::stats::{median, quantile, spearman};
 use coevo_common::config::EvalConfig;
 use coevo_common::scene::CollisionShapes;
 use coevo_common::simulate::{Probe, resimulate, resimulate_displaced};
+use coevo_experiment::ea::Individual;
+use coevo_store::{RunRecord, Store, StoreError};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -481,7 +481,7 @@ pub fn sample_of(
     sample: Sample,
 ) -> Result<Vec<Individual>, FidelityError> {
     let rows = store.report_rows(record.run_id)?;
-    let eligible = |r: &crate::storage::ReportRow| !r.failed && !r.invalid && r.measures.h > 0;
+    let eligible = |r: &coevo_store::ReportRow| !r.failed && !r.invalid && r.measures.h > 0;
     let mut ids: Vec<(f64, u64)> = match sample {
         Sample::Final => {
             let populations = store.populations(record.run_id)?;
@@ -641,13 +641,61 @@ pub fn run(options: &FidelityOptions) -> Result<FidelityReport, FidelityError> {
     })
 }
 
+/// What the Fidelity section checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FidelityPlan {
+    /// Which robots: each run's final population, or each condition's N best.
+    pub sample: Sample,
+    /// With [`Sample::Final`]: the final populations of the first N evolving-body runs of each
+    /// condition (0: every run). A reference simulation costs about 100 of the study's, so
+    /// checking every run of the paper's design would cost a tenth of the study itself.
+    pub runs_per_condition: usize,
+    /// The reference.
+    pub reference: Reference,
+    /// Robots (evenly spread over the checked ones) also simulated twice as finely as the
+    /// reference: its own error.
+    pub reference_error_robots: usize,
+}
+
+impl Default for FidelityPlan {
+    fn default() -> FidelityPlan {
+        FidelityPlan {
+            sample: Sample::Final,
+            runs_per_condition: 1,
+            reference: Reference::default(),
+            reference_error_robots: 10,
+        }
+    }
+}
+
+impl FidelityPlan {
+    /// The sample in words, for captions.
+    pub fn describe_sample(&self) -> String {
+        match self.sample {
+            Sample::Final if self.runs_per_condition == 0 => {
+                "every robot (valid, with hinges) of the final population of every evolving-body \
+                 run"
+                .into()
+            }
+            Sample::Final => format!(
+                "every robot (valid, with hinges) of the final population of the first {} \
+                 evolving-body run(s) of each condition",
+                self.runs_per_condition
+            ),
+            Sample::Top(n) => format!(
+                "the {n} best robots (valid, with hinges) of each condition over all generations"
+            ),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn a_reference_that_the_control_rate_does_not_divide_is_refused() {
-        let config = crate::experiment::config::Preset::Quick.config().eval();
+        let config = coevo_experiment::config::Preset::Quick.config().eval();
         let mut setting = Reference::default();
         let fine = setting.apply(&config).unwrap();
         assert_eq!(fine.physics.physics_hz, 480);

@@ -1,10 +1,20 @@
-//! Experiments: their configuration and presets ([`config`]), the pure evolutionary algorithm
-//! ([`ea`]), and the driver that runs one or many runs against an evaluator and storage
-//! ([`driver`]). A single run and the paper's whole study are both a list of runs in one
-//! database.
+//! # coevo-experiment: what an experiment is, pure
+//!
+//! An experiment's configuration and presets, the evolutionary algorithm's steps and the runs
+//! of the paper's study: the types the store persists and the driver advances, with nothing of
+//! storage, threads, the network or clocks (the driver, which runs them against an evaluator
+//! and the store, is the coordinator's `driver`). A single run and the paper's whole study are
+//! both a list of runs in one database.
+//!
+//! ## Layout
+//!
+//! * [`config`]: [`config::ExperimentConfig`], every key of docs/science.md in TOML, the presets
+//!   `paper`, `quick` and `smoke`, validation naming the key;
+//! * [`ea`]: the evolutionary algorithm's state and steps (docs/science.md section 7):
+//!   candidates, evaluated individuals, the next population;
+//! * this file: [`study_plan`], the runs of the paper's design.
 
 pub mod config;
-pub mod driver;
 pub mod ea;
 
 use coevo_common::develop::QueryMechanism;

@@ -2,10 +2,10 @@
 //! per-run, per-generation series of docs/science.md section 8 computed from the stored individuals and
 //! populations. Pure computation over what [`Store`] returns; no drawing, no files.
 
-use crate::storage::{ReportRow, RunRecord, Store, StoreError};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use coevo_common::measures::ted::{LabelledTree, labelled_distance};
+use coevo_store::{ReportRow, RunRecord, Store, StoreError};
 use std::collections::HashMap;
 
 pub use coevo_common::measures::TRAITS;
@@ -251,10 +251,10 @@ pub fn control_of<'a>(runs: &'a [RunSeries], run: &RunSeries) -> Option<&'a RunS
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::config::Preset;
     use coevo_common::body::BodyTree;
     use coevo_common::measures::measure;
     use coevo_common::measures::ted::tree_edit_distance;
+    use coevo_experiment::config::Preset;
 
     fn row(
         id: u64,

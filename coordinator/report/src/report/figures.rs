@@ -7,11 +7,11 @@ use super::analysis::{
     BestRobot, TraitPca, morphological_intelligence, over_runs, run_series, runs_of,
 };
 use super::fidelity::ConditionCheck;
-use super::stats::{Summary, summary};
 use super::study::{Condition, GenerationPoint, RunSeries, TRAITS, query_label, system_label};
 use super::table;
 use crate::body_drawing;
 use crate::figure_style::{Figure, FigureError, condition_colour, drawing_error, font};
+use crate::stats::{Summary, summary};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use plotters::coord::Shift;

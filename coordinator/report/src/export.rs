@@ -2,7 +2,7 @@
 //! fixed order (run, then id) with floats printed exactly (shortest round-trip), so two
 //! databases with the same results export byte-identical files.
 
-use crate::storage::{ExportRow, Store, StoreError};
+use coevo_store::{ExportRow, Store, StoreError};
 use serde_json::json;
 use std::io::Write;
 
@@ -58,9 +58,9 @@ fn fields(r: &ExportRow) -> Vec<String> {
     let opt = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
     let mut f = vec![
         r.run.to_string(),
-        r.query.clone(),
-        r.system.clone(),
-        r.body.clone(),
+        r.query.name().to_string(),
+        r.system.name().to_string(),
+        r.body.name().to_string(),
         r.repetition.to_string(),
         r.seed.to_string(),
         r.generation.to_string(),
@@ -94,7 +94,7 @@ pub fn individuals(store: &Store, format: Format, out: &mut dyn Write) -> Result
         Format::Jsonl => {
             for r in &rows {
                 let line = json!({
-                    "run": r.run, "query": r.query, "system": r.system, "body": r.body,
+                    "run": r.run, "query": r.query.name(), "system": r.system.name(), "body": r.body.name(),
                     "repetition": r.repetition, "seed": r.seed, "generation": r.generation,
                     "id": r.id, "parent1": r.parent1, "parent2": r.parent2,
                     "pre_fitness": r.pre_fitness, "post_fitness": r.post_fitness,

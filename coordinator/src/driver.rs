@@ -5,14 +5,14 @@
 //! bit-identical to an uninterrupted one: a generation's candidates are remade from the stored
 //! population and innovation tracker, and only those not yet stored are evaluated.
 
-use super::config::ExperimentConfig;
-use super::ea::{self, Candidate, Individual};
 use crate::dispatch::BatchJob;
 use crate::evaluator::{BatchEnd, Evaluator};
 use crate::progress::Progress;
-use crate::storage::{GenerationRecord, RunRecord, Store, StoreError};
 use coevo_common::evaluate::placeholder;
 use coevo_common::genotype::cppn::InnovationTracker;
+use coevo_experiment::config::ExperimentConfig;
+use coevo_experiment::ea::{self, Candidate, Individual};
+use coevo_store::{GenerationRecord, RunRecord, Store, StoreError};
 use std::time::{Duration, Instant};
 
 struct RunState {

@@ -4,7 +4,7 @@
 //! the recent throughput and an ETA. The throughput is measured from when the last results
 //! were stored, so it is what the cluster delivers now, whatever its size.
 
-use crate::storage::{Store, StoreError};
+use coevo_store::{Store, StoreError};
 use serde_json::{Value, json};
 
 /// How many of the latest stored individuals the throughput is measured over.

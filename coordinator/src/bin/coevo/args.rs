@@ -1,10 +1,11 @@
 //! The command line: every command, flag and help text of `coevo`.
 
-use crate::storage::JournalMode;
 use clap::{Args, Parser, Subcommand};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use coevo_common::scene::CollisionShapes;
+use coevo_coordinator::execution::ExecutionFlags;
+use coevo_store::JournalMode;
 use std::path::PathBuf;
 
 /// coevo: brain-body co-evolution of modular robots, fast and bit-reproducible.
@@ -289,6 +290,34 @@ pub struct ExecutionArgs {
     pub tls_key: Option<PathBuf>,
 }
 
+impl ExecutionArgs {
+    /// The library's settings these flags give (validated by `ExecutionConfig::try_from`).
+    pub fn flags(&self) -> ExecutionFlags {
+        ExecutionFlags {
+            threads: self.threads,
+            quiet: self.quiet,
+            listen: self.listen.clone(),
+            local_threads: self.local_threads,
+            token_file: self.token_file.clone(),
+            insecure: self.insecure,
+            heartbeat_interval_ms: self.heartbeat_interval_ms,
+            lease_timeout_ms: self.lease_timeout_ms,
+            poison_workers: self.poison_workers,
+            poison_failures: self.poison_failures,
+            poison_crashes: self.poison_crashes,
+            poison_wait_secs: self.poison_wait_secs,
+            job_timeout_secs: self.job_timeout_secs,
+            linger_secs: self.linger_secs,
+            max_connections: self.max_connections,
+            drain_timeout_secs: self.drain_timeout_secs,
+            metrics_listen: self.metrics_listen.clone(),
+            journal_mode: self.journal_mode,
+            tls_cert: self.tls_cert.clone(),
+            tls_key: self.tls_key.clone(),
+        }
+    }
+}
+
 /// `coevo status`
 #[derive(Debug, Args)]
 pub struct StatusArgs {
@@ -353,8 +382,8 @@ pub enum ExportCommand {
         #[arg(long)]
         db: PathBuf,
         /// Output format: csv or jsonl.
-        #[arg(long, default_value = "csv", value_parser = named::<crate::export::Format>)]
-        format: crate::export::Format,
+        #[arg(long, default_value = "csv", value_parser = named::<coevo_report::export::Format>)]
+        format: coevo_report::export::Format,
     },
     /// One row per member of each completed generation's population (CSV: run, generation,
     /// rank, id), the survivors the analysis averages over.
@@ -480,8 +509,8 @@ pub struct ReportReferenceArgs {
 
 impl ReportReferenceArgs {
     /// The reference these flags describe.
-    pub fn to_reference(&self) -> crate::fidelity::Reference {
-        crate::fidelity::Reference {
+    pub fn to_reference(&self) -> coevo_report::fidelity::Reference {
+        coevo_report::fidelity::Reference {
             physics_hz: self.physics_hz,
             solver_iterations: self.solver_iterations,
             pgs_iterations: self.pgs_iterations,
@@ -494,8 +523,8 @@ impl ReportReferenceArgs {
 
 impl ReferenceArgs {
     /// The reference these flags describe.
-    pub fn to_reference(&self) -> crate::fidelity::Reference {
-        crate::fidelity::Reference {
+    pub fn to_reference(&self) -> coevo_report::fidelity::Reference {
+        coevo_report::fidelity::Reference {
             physics_hz: self.physics_hz,
             solver_iterations: self.solver_iterations,
             pgs_iterations: self.pgs_iterations,
@@ -705,7 +734,7 @@ mod tests {
         };
         assert_eq!(
             fidelity_reference.to_reference(),
-            crate::fidelity::Reference::default()
+            coevo_report::fidelity::Reference::default()
         );
     }
 
@@ -718,7 +747,7 @@ mod tests {
         };
         assert_eq!(
             reference.to_reference(),
-            crate::fidelity::Reference::default()
+            coevo_report::fidelity::Reference::default()
         );
     }
 }

@@ -9,8 +9,8 @@
 
 use crate::figure_style::{self, Figure, FigureError};
 use coevo_common::body::BodyTree;
+use coevo_common::body::ModuleType;
 use coevo_common::body::grid::{Axis, Placed, place};
-use coevo_common::body::tree::ModuleType;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -45,7 +45,7 @@ pub fn draw<DB: DrawingBackend>(
     caption: Option<&str>,
     legend: bool,
 ) -> Result<(), FigureError> {
-    let placed = place(tree).map_err(|e| FigureError::Data(e.to_string()))?;
+    let placed = place(tree.root()).map_err(|e| FigureError::Data(e.to_string()))?;
     let (w, h) = area.dim_in_pixel();
     let (w, h) = (w as i32, h as i32);
     let text_h = if caption.is_some() { 22 } else { 0 };

@@ -7,7 +7,8 @@
 //! * [`figures`]: the figures, SVG and PNG.
 //! * [`fidelity`]: the robots selection ranks simulated again under the converged reference.
 //! * [`table`]: a table and its CSV, HTML and Markdown forms.
-//! * [`stats`]: the statistics.
+//!
+//! Its statistics are [`crate::stats`], shared with `fidelity` and `bench`.
 //!
 //! [`write`] puts `report.html`, `report.md`, `figures/*.{svg,png}` and `tables/*.csv` in
 //! one directory. A study with a condition (or the frozen-body controls) missing still gets
@@ -16,13 +17,12 @@
 pub mod analysis;
 pub mod fidelity;
 pub mod figures;
-pub mod stats;
 pub mod study;
 pub mod table;
 
 use crate::figure_style::{self, Figure, FigureError};
-use crate::storage::{Store, StoreError};
 use analysis::Options;
+use coevo_store::{Store, StoreError};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use study::{Condition, RunSeries};
@@ -45,7 +45,7 @@ pub enum ReportError {
         /// The individual.
         id: u64,
         /// Why.
-        source: crate::robot_eval::EvalCommandError,
+        source: crate::replay_page::PageError,
     },
     /// A robot of the Fidelity section could not be simulated again.
     #[error("the Fidelity section: {0}")]
@@ -164,7 +164,7 @@ fn replay_pages(
             "{}, best #{}: {}",
             c.label(),
             k + 1,
-            crate::replay::page_title(b.run, b.row.id, ind.generation, stored)
+            crate::replay_page::page_title(b.run, b.row.id, ind.generation, stored)
         );
         if !reproduced {
             let note = format!(

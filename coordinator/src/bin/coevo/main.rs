@@ -2,14 +2,17 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coevo_coordinator::cli::{BodyCommand, Cli, Command, ConfigArgs, ExecutionArgs, ExportCommand};
-use coevo_coordinator::evaluator;
-use coevo_coordinator::execution::{self, DispatchFile, ExecutionConfig};
-use coevo_coordinator::experiment::config::{ConfigError, ExperimentConfig};
-use coevo_coordinator::experiment::{driver, study_plan};
+mod args;
+
+use args::{BodyCommand, Cli, Command, ConfigArgs, ExecutionArgs, ExportCommand};
+use coevo_coordinator::driver;
+use coevo_coordinator::execution::{self, DispatchFile, ExecutionConfig, ExperimentSource};
 use coevo_coordinator::progress::{Progress, ProgressMode};
-use coevo_coordinator::storage::Store;
-use coevo_coordinator::{bench, body_inspect, export, json_output, robot_eval};
+use coevo_coordinator::{bench, body_inspect, json_output, robot_eval};
+use coevo_experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_experiment::study_plan;
+use coevo_report::export;
+use coevo_store::Store;
 use std::io::Write;
 use std::path::Path;
 
@@ -34,7 +37,7 @@ fn run(cli: Cli) -> Result<()> {
                 } => body_inspect::random(query, seed, limits.max_modules as usize),
                 BodyCommand::Draw { tree, out, caption } => {
                     let tree = body_inspect::read_tree(&tree)?;
-                    coevo_coordinator::body_drawing::write(&out, &tree, caption)?;
+                    coevo_report::body_drawing::write(&out, &tree, caption)?;
                     return Ok(());
                 }
                 BodyCommand::Mjcf {
@@ -89,7 +92,7 @@ fn run(cli: Cli) -> Result<()> {
             let now = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0.0, |d| d.as_secs_f64());
-            let status = coevo_coordinator::status::read(&store, now)?;
+            let status = coevo_report::status::read(&store, now)?;
             if args.json {
                 print_json(&status.to_json())
             } else {
@@ -147,24 +150,24 @@ fn run(cli: Cli) -> Result<()> {
             fidelity_reference,
         } => {
             let sample = match (fidelity_sample.as_str(), fidelity_top) {
-                ("top", top) => Some(coevo_coordinator::fidelity::Sample::Top(top.unwrap_or(5))),
+                ("top", top) => Some(coevo_report::fidelity::Sample::Top(top.unwrap_or(5))),
                 (_, Some(_)) => anyhow::bail!(
                     "--fidelity-top applies to --fidelity-sample top (the default sample is final)"
                 ),
                 ("none", None) => None,
-                _ => Some(coevo_coordinator::fidelity::Sample::Final),
+                _ => Some(coevo_report::fidelity::Sample::Final),
             };
-            let fidelity = sample.map(|sample| coevo_coordinator::report::fidelity::FidelityPlan {
+            let fidelity = sample.map(|sample| coevo_report::fidelity::FidelityPlan {
                 sample,
                 runs_per_condition: fidelity_runs,
                 reference: fidelity_reference.to_reference(),
                 reference_error_robots: fidelity_reference_error_robots,
             });
             let store = Store::open_for_reading(&db)?;
-            let written = coevo_coordinator::report::write(
+            let written = coevo_report::report::write(
                 &store,
                 &out,
-                &coevo_coordinator::report::analysis::Options {
+                &coevo_report::report::analysis::Options {
                     efficiency_threshold,
                     best,
                     fidelity,
@@ -191,26 +194,23 @@ fn run(cli: Cli) -> Result<()> {
             reference,
             json,
         } => {
-            let report =
-                coevo_coordinator::fidelity::run(&coevo_coordinator::fidelity::FidelityOptions {
-                    db,
-                    run,
-                    sample: match (sample.as_str(), top) {
-                        ("top", top) => coevo_coordinator::fidelity::Sample::Top(top.unwrap_or(10)),
-                        (_, None) => coevo_coordinator::fidelity::Sample::Final,
-                        (_, Some(_)) => {
-                            anyhow::bail!(
-                                "--top applies to --sample top (the default sample is final)"
-                            )
-                        }
-                    },
-                    reference: reference.to_reference(),
-                    reference_error_robots,
-                    threads: threads
-                        .map_or_else(coevo_coordinator::evaluator::available_threads, |n| {
-                            n as usize
-                        }),
-                })?;
+            let report = coevo_report::fidelity::run(&coevo_report::fidelity::FidelityOptions {
+                db,
+                run,
+                sample: match (sample.as_str(), top) {
+                    ("top", top) => coevo_report::fidelity::Sample::Top(top.unwrap_or(10)),
+                    (_, None) => coevo_report::fidelity::Sample::Final,
+                    (_, Some(_)) => {
+                        anyhow::bail!("--top applies to --sample top (the default sample is final)")
+                    }
+                },
+                reference: reference.to_reference(),
+                reference_error_robots,
+                threads: threads
+                    .map_or_else(coevo_coordinator::evaluator::available_threads, |n| {
+                        n as usize
+                    }),
+            })?;
             if json {
                 print_json(&report.json())
             } else {
@@ -226,8 +226,8 @@ fn run(cli: Cli) -> Result<()> {
             mjcf,
             targets,
             html,
-        } => print_json(&coevo_coordinator::replay::run(
-            &coevo_coordinator::replay::ReplayOptions {
+        } => print_json(&coevo_report::replay::run(
+            &coevo_report::replay::ReplayOptions {
                 db,
                 run,
                 individual,
@@ -245,13 +245,9 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             use coevo_coordinator::bench_dispatch::{self, BenchDispatchOptions};
-            let dispatch = coevo_coordinator::dispatch::DispatchConfig {
-                heartbeat_interval: std::time::Duration::from_millis(heartbeat_interval_ms),
-                lease_timeout: std::time::Duration::from_millis(
-                    (heartbeat_interval_ms * 6).max(3000),
-                ),
-                ..Default::default()
-            };
+            let dispatch = coevo_coordinator::dispatch::DispatchConfig::with_heartbeat(
+                std::time::Duration::from_millis(heartbeat_interval_ms),
+            );
             dispatch.validate().map_err(anyhow::Error::msg)?;
             let mut workers_command = std::process::Command::new(std::env::current_exe()?);
             workers_command.arg("bench-dispatch-workers");
@@ -326,29 +322,31 @@ fn experiment_command(
     db: &Path,
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<()> {
-    let mut execution = execution.clone();
-    let mut experiment_toml = None;
+    let mut flags = execution.flags();
+    let mut keys = None;
     if let Some(path) = &config.config {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         let (dispatch, rest) =
             DispatchFile::split(&text).with_context(|| format!("{}", path.display()))?;
-        dispatch.fill(&mut execution);
-        experiment_toml = rest;
+        dispatch.fill(&mut flags);
+        keys = rest;
     }
-    let settings = ExecutionConfig::try_from(&execution)?;
-    let store = execution::open_experiment(
-        config,
-        experiment_toml.as_deref(),
-        execution.resume,
-        db,
-        settings.journal_mode,
-        plan,
-    )
-    .with_context(|| match &config.config {
-        Some(p) => p.display().to_string(),
-        None => db.display().to_string(),
-    })?;
+    let settings = ExecutionConfig::try_from(&flags)?;
+    let source = ExperimentSource {
+        preset: config
+            .preset
+            .parse::<Preset>()
+            .map_err(anyhow::Error::msg)?,
+        keys,
+        seed: config.seed,
+    };
+    let store =
+        execution::open_experiment(&source, execution.resume, db, settings.journal_mode, plan)
+            .with_context(|| match &config.config {
+                Some(p) => p.display().to_string(),
+                None => db.display().to_string(),
+            })?;
     let (total, stored) = driver::job_counts(&store)?;
     let json_logs = JSON_LOGS.load(std::sync::atomic::Ordering::Relaxed);
     let mode = match ProgressMode::detect(execution.quiet) {
@@ -362,7 +360,7 @@ fn experiment_command(
         &settings,
         &store,
         &mut progress,
-        evaluator::science(settings.local_threads),
+        coevo_threads::eval_fn::science(settings.local_threads),
         first_signal_then_exit_on_second(),
     )?;
     let summary = &executed.summary;

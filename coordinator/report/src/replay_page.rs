@@ -8,13 +8,14 @@
 //! loads nothing from the network; `PAGE.html?t=SECONDS` opens it paused at that time.
 
 use crate::body_drawing::module_colour;
-use crate::robot_eval::EvalCommandError;
 use coevo_common::body::{BodyTree, ModuleType};
 use coevo_common::config::EvalConfig;
+use coevo_common::genotype::brain::LayoutError;
 use coevo_common::scene::Scene;
 use coevo_common::scene::layout::PartKind;
 use coevo_common::simulate::{Episode, Probe, Robot, simulate_with};
 use serde::Serialize;
+use std::path::PathBuf;
 
 /// three.js r111 (Debian's build), embedded so a page needs nothing else.
 const THREE_JS: &str = include_str!("../assets/three/three.min.js");
@@ -97,6 +98,22 @@ fn frame(poses: &[([f64; 3], [f64; 4])]) -> Vec<i32> {
     out
 }
 
+/// Why a replay page could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PageError {
+    /// The body cannot be laid out.
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// The page could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
 /// Simulates `tree` driven by `weights` (its brain layout's order) under `config`, recording
 /// every link's pose; returns the recording and the episode (whose fitness the caller can
 /// check against a stored one). A body without hinges is simulated standing still.
@@ -105,7 +122,7 @@ pub fn record(
     weights: &[f64],
     config: &EvalConfig,
     title: &str,
-) -> Result<(Recording, Episode), EvalCommandError> {
+) -> Result<(Recording, Episode), PageError> {
     let robot = Robot::new(tree, config)?;
     let physics_hz = config.physics.physics_hz;
     let every = steps_per_frame(physics_hz, config.control.control_hz, config.steps());
@@ -198,6 +215,29 @@ pub fn html(recording: &Recording) -> String {
         .replace("{{DATA}}", &data)
 }
 
+/// The heading of a stored individual's replay page.
+pub fn page_title(run: i64, individual: u64, generation: u32, fitness: f64) -> String {
+    format!("Run {run}, individual {individual} (generation {generation}), fitness {fitness:.3} m")
+}
+
+/// Records `tree` driven by `weights` and writes its replay page to `path`; returns the
+/// page's size in bytes.
+pub fn write_page(
+    path: &std::path::Path,
+    tree: &coevo_common::body::BodyTree,
+    weights: &[f64],
+    config: &coevo_common::config::EvalConfig,
+    title: &str,
+) -> Result<usize, PageError> {
+    let (recording, _) = record(tree, weights, config, title)?;
+    let page = html(&recording);
+    std::fs::write(path, &page).map_err(|source| PageError::Write {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(page.len())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,8 +261,11 @@ mod tests {
         assert_eq!(steps_per_frame(45, 5, 1801), 1);
     }
 
+    /// The plus-shaped robot of `coevo bench` (`robots::PLUS_10` of the coordinator).
+    const PLUS_10: &str = r#"{"type": "core", "rotation": 0, "children": {"front": {"type": "hinge", "rotation": 0, "children": {"attachment": {"type": "brick", "rotation": 0, "children": {"front": {"type": "hinge", "rotation": 0}}}}}, "right": {"type": "hinge", "rotation": 0, "children": {"attachment": {"type": "brick", "rotation": 0}}}, "back": {"type": "hinge", "rotation": 0, "children": {"attachment": {"type": "brick", "rotation": 0}}}, "left": {"type": "hinge", "rotation": 0, "children": {"attachment": {"type": "brick", "rotation": 0}}}}}"#;
+
     fn plus() -> BodyTree {
-        BodyTree::from_json_str(crate::robots::PLUS_10).unwrap()
+        BodyTree::from_json_str(PLUS_10).unwrap()
     }
 
     #[test]
@@ -230,7 +273,16 @@ mod tests {
         let mut config = EvalConfig::default();
         config.task.sim_seconds = 2.0;
         let robot = Robot::new(&plus(), &config).unwrap();
-        let weights = robot.brain.extract(&crate::robots::random_brain(1));
+        use coevo_common::genotype::brain::BrainGenotype;
+        use coevo_common::rng::{Purpose, Seed, StreamId, stream};
+        let id = StreamId {
+            purpose: Purpose::InitialBrain,
+            generation: 0,
+            individual: 0,
+        };
+        let weights = robot
+            .brain
+            .extract(&BrainGenotype::random(&mut stream(Seed(1), id)));
         let (rec, episode) = record(&plus(), &weights, &config, "a </script> robot").unwrap();
         assert_eq!(rec.links, 6);
         // 2 s at 120 Hz, a frame every 8 steps, and the initial one.

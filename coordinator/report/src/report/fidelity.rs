@@ -13,56 +13,10 @@ use super::ReportError;
 use super::analysis::{best_robots, runs_of};
 use super::study::{Condition, RunSeries};
 use super::table::{Table, readable_number};
-use crate::fidelity::{Reference, RobotCheck, Sample, Summary, Work, check_all, sample_of, spread};
-use crate::storage::Store;
-
-/// What the Fidelity section checks.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FidelityPlan {
-    /// Which robots: each run's final population, or each condition's N best.
-    pub sample: Sample,
-    /// With [`Sample::Final`]: the final populations of the first N evolving-body runs of each
-    /// condition (0: every run). A reference simulation costs about 100 of the study's, so
-    /// checking every run of the paper's design would cost a tenth of the study itself.
-    pub runs_per_condition: usize,
-    /// The reference.
-    pub reference: Reference,
-    /// Robots (evenly spread over the checked ones) also simulated twice as finely as the
-    /// reference: its own error.
-    pub reference_error_robots: usize,
-}
-
-impl Default for FidelityPlan {
-    fn default() -> FidelityPlan {
-        FidelityPlan {
-            sample: Sample::Final,
-            runs_per_condition: 1,
-            reference: Reference::default(),
-            reference_error_robots: 10,
-        }
-    }
-}
-
-impl FidelityPlan {
-    /// The sample in words, for captions.
-    pub fn describe_sample(&self) -> String {
-        match self.sample {
-            Sample::Final if self.runs_per_condition == 0 => {
-                "every robot (valid, with hinges) of the final population of every evolving-body \
-                 run"
-                .into()
-            }
-            Sample::Final => format!(
-                "every robot (valid, with hinges) of the final population of the first {} \
-                 evolving-body run(s) of each condition",
-                self.runs_per_condition
-            ),
-            Sample::Top(n) => format!(
-                "the {n} best robots (valid, with hinges) of each condition over all generations"
-            ),
-        }
-    }
-}
+use crate::fidelity::{
+    FidelityPlan, RobotCheck, Sample, Summary, Work, check_all, sample_of, spread,
+};
+use coevo_store::Store;
 
 /// One checked robot of a condition.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,7 +40,7 @@ pub fn checks(
     let mut work: Vec<(Condition, Work)> = Vec::new();
     let finer = plan.reference.finer();
     for c in Condition::ALL {
-        let mut chosen: Vec<(i64, crate::experiment::ea::Individual)> = Vec::new();
+        let mut chosen: Vec<(i64, coevo_experiment::ea::Individual)> = Vec::new();
         match plan.sample {
             Sample::Final => {
                 let mut series = runs_of(runs, c);

@@ -2,12 +2,15 @@
 //! stored post-learning fitness is reproduced bit for bit, and writes its trajectory, MJCF,
 //! servo targets and 3-D replay page (`replay_page`).
 
-use crate::robot_eval::{EvalCommandError, write_trajectory};
-use crate::storage::{Store, StoreError};
+use crate::replay_page::PageError;
+use coevo_common::evaluate::EvalError;
+use coevo_common::genotype::brain::LayoutError;
 use coevo_common::mjcf::to_mjcf;
-use coevo_common::simulate::{Probe, Robot, resimulate, simulate};
+use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate};
+use coevo_store::{Store, StoreError};
 use serde_json::{Value, json};
-use std::path::PathBuf;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Why a replay failed.
 #[derive(Debug, thiserror::Error)]
@@ -23,9 +26,23 @@ pub enum ReplayError {
         /// The individual.
         id: u64,
     },
-    /// The body could not be simulated or a file written.
+    /// The body could not be simulated again.
     #[error(transparent)]
-    Eval(#[from] EvalCommandError),
+    Eval(#[from] EvalError),
+    /// The body cannot be laid out.
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// The replay page could not be made.
+    #[error(transparent)]
+    Page(#[from] PageError),
+    /// A file could not be written.
+    #[error("cannot write {}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
     /// The replay did not reproduce the stored fitness.
     #[error("replay gave fitness {replayed}, the database holds {stored}: not reproduced")]
     Mismatch {
@@ -80,14 +97,13 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         sanity: true,
         targets: options.targets.is_some(),
     };
-    let again = resimulate(tree, &ind.result.learned_weights, &config, probe)
-        .map_err(EvalCommandError::from)?;
+    let again = resimulate(tree, &ind.result.learned_weights, &config, probe)?;
     let (replayed, hinges, displacement) = (again.fitness, again.hinges, again.displacement);
     // A body without hinges is not simulated for its fitness (0); asked for its trajectory,
     // it is simulated standing still.
     let still = match (&again.episode, &options.trajectory, &options.targets) {
         (None, Some(_), _) | (None, _, Some(_)) => {
-            let robot = Robot::new(tree, &config).map_err(EvalCommandError::from)?;
+            let robot = Robot::new(tree, &config)?;
             Some(simulate(&robot, &[], &config, probe))
         }
         _ => None,
@@ -101,7 +117,10 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
         .map_or(first, |s| s.position);
     let delta = [last[0] - first[0], last[1] - first[1]];
     if let (Some(path), Some(episode)) = (&options.trajectory, episode) {
-        write_trajectory(path, episode)?;
+        write_trajectory(path, episode).map_err(|source| ReplayError::Write {
+            path: path.clone(),
+            source,
+        })?;
     }
     if let (Some(path), Some(episode)) = (&options.targets, episode) {
         let figures = json!({
@@ -125,16 +144,15 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
             }
             csv.push('\n');
         }
-        std::fs::write(path, csv).map_err(|source| EvalCommandError::Write {
+        std::fs::write(path, csv).map_err(|source| ReplayError::Write {
             path: path.clone(),
             source,
         })?;
     }
     if let Some(path) = &options.mjcf {
-        let xml = to_mjcf(tree, config.physics.collision_shapes, &config.physics).map_err(|e| {
-            EvalCommandError::from(coevo_common::genotype::brain::LayoutError::from(e))
-        })?;
-        std::fs::write(path, xml).map_err(|source| EvalCommandError::Write {
+        let xml = to_mjcf(tree, config.physics.collision_shapes, &config.physics)
+            .map_err(LayoutError::from)?;
+        std::fs::write(path, xml).map_err(|source| ReplayError::Write {
             path: path.clone(),
             source,
         })?;
@@ -145,8 +163,9 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
     }
     let mut page_bytes = None;
     if let Some(path) = &options.html {
-        let title = page_title(options.run, options.individual, ind.generation, stored);
-        page_bytes = Some(write_page(
+        let title =
+            crate::replay_page::page_title(options.run, options.individual, ind.generation, stored);
+        page_bytes = Some(crate::replay_page::write_page(
             path,
             tree,
             &ind.result.learned_weights,
@@ -168,25 +187,17 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
     }))
 }
 
-/// The heading of a stored individual's replay page.
-pub fn page_title(run: i64, individual: u64, generation: u32, fitness: f64) -> String {
-    format!("Run {run}, individual {individual} (generation {generation}), fitness {fitness:.3} m")
-}
-
-/// Records `tree` driven by `weights` and writes its replay page to `path`; returns the
-/// page's size in bytes.
-pub fn write_page(
-    path: &std::path::Path,
-    tree: &coevo_common::body::BodyTree,
-    weights: &[f64],
-    config: &coevo_common::config::EvalConfig,
-    title: &str,
-) -> Result<usize, EvalCommandError> {
-    let (recording, _) = crate::replay_page::record(tree, weights, config, title)?;
-    let page = crate::replay_page::html(&recording);
-    std::fs::write(path, &page).map_err(|source| EvalCommandError::Write {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(page.len())
+/// Writes an episode's samples as CSV: t, x, y, z, yaw (`coevo replay --trajectory`, `coevo
+/// eval --trajectory`).
+pub fn write_trajectory(path: &Path, episode: &Episode) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(f, "t,x,y,z,yaw")?;
+    for s in &episode.samples {
+        writeln!(
+            f,
+            "{},{},{},{},{}",
+            s.t, s.position[0], s.position[1], s.position[2], s.yaw
+        )?;
+    }
+    f.flush()
 }

@@ -3,7 +3,7 @@
 //! random draw comes from a stream of the run seed keyed by (purpose, generation, index), so
 //! a generation can be remade exactly on resume; nothing here touches storage or threads.
 
-use super::config::ExperimentConfig;
+use crate::config::ExperimentConfig;
 use coevo_common::evaluate::{Job, JobResult};
 use coevo_common::evolve::{
     OffspringStreams, Parent, System, offspring, select_parents, survivors,
@@ -46,7 +46,7 @@ pub struct Individual {
     /// What its evaluation produced.
     pub result: JobResult,
     /// Why its evaluation failed, if it did (then `result` is a zero-fitness placeholder).
-    pub error: Option<coevo_proto::outcome::JobFailure>,
+    pub error: Option<coevo_common::outcome::JobFailure>,
     /// CPU seconds its evaluation took (None where not recorded: a failed job, or a database
     /// written before coevo recorded it). Bookkeeping, never part of the science.
     pub cpu_seconds: Option<f64>,
@@ -197,7 +197,7 @@ pub fn first_population(config: &ExperimentConfig, initial: &[&Individual]) -> V
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::config::Preset;
+    use crate::config::Preset;
     use coevo_common::evaluate::placeholder;
     use coevo_common::evolve::BodyMode;
     use coevo_common::genotype::brain::BrainLayout;

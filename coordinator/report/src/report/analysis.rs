@@ -4,11 +4,11 @@
 //! Every aggregate is over runs: each run contributes one value (its population's mean, or
 //! its final value), and the interval is +-1.96 standard errors over runs.
 
-use super::stats::{Summary, mann_whitney, median, pca, summary, welch};
 use super::study::{
     Condition, GenerationPoint, RunSeries, TRAITS, control_of, query_label, system_label,
 };
 use super::table::{Cell, Table};
+use crate::stats::{Summary, mann_whitney, median, pca, summary, welch};
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use std::collections::BTreeMap;
@@ -25,7 +25,7 @@ pub struct Options {
     /// How many best robots per condition.
     pub best: usize,
     /// What the Fidelity section checks (None: leave it out).
-    pub fidelity: Option<super::fidelity::FidelityPlan>,
+    pub fidelity: Option<crate::fidelity::FidelityPlan>,
 }
 
 impl Default for Options {
@@ -33,7 +33,7 @@ impl Default for Options {
         Options {
             efficiency_threshold: None,
             best: 10,
-            fidelity: Some(super::fidelity::FidelityPlan::default()),
+            fidelity: Some(crate::fidelity::FidelityPlan::default()),
         }
     }
 }
@@ -607,7 +607,7 @@ pub struct TraitPca {
     /// The query mechanism.
     pub query: QueryMechanism,
     /// The analysis.
-    pub pca: super::stats::Pca,
+    pub pca: crate::stats::Pca,
     /// The system of each row of `pca.scores`.
     pub systems: Vec<System>,
 }
@@ -676,7 +676,7 @@ pub struct BestRobot {
     /// Its run.
     pub run: i64,
     /// The individual.
-    pub row: crate::storage::ReportRow,
+    pub row: coevo_store::ReportRow,
 }
 
 /// The `n` best individuals (post-learning fitness, ties by run then id) of a condition's

@@ -125,11 +125,11 @@ impl Drop for Checkpointer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::config::Preset;
-    use crate::experiment::ea::{self, Individual};
-    use crate::storage::{JournalMode, Store};
+    use crate::{JournalMode, Store};
+    use coevo_experiment::config::Preset;
+    use coevo_experiment::ea::{self, Individual};
 
-    fn individuals(n: usize) -> (crate::experiment::config::ExperimentConfig, Vec<Individual>) {
+    fn individuals(n: usize) -> (coevo_experiment::config::ExperimentConfig, Vec<Individual>) {
         let mut config = Preset::Smoke.config();
         config.population = n;
         let (candidates, _) = ea::initial(&config);
