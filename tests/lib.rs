@@ -4,7 +4,8 @@
 //! temporary database, so tests can kill, stop and restart them; the tests are in `tests/`.
 //!
 //! [`fault_proxy`] puts a fault-injecting TCP proxy (delays, clean drops, resets on a seeded
-//! schedule) between a client and a loopback server.
+//! schedule) between a client and a loopback server; [`raw_client`] speaks the protocol by
+//! hand, for the tests of what the coordinator refuses.
 
 pub mod fault_proxy;
 

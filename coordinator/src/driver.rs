@@ -182,7 +182,7 @@ pub fn drive<V: Evaluator>(
                 };
                 individuals.push((j, states[rr.state].record.run_id, ind));
             }
-            // The group that arrived together, in one transaction (storage::insert_individuals).
+            // The group that arrived together, in one transaction (coevo_store::Store::insert_individuals).
             let rows: Vec<(i64, &Individual)> = individuals
                 .iter()
                 .map(|(_, run, ind)| (*run, ind))

@@ -2,8 +2,9 @@
 //!
 //! The binary (`src/bin/coevo/`) only parses arguments, runs this library and prints what it
 //! returns; everything it runs lives here, with typed errors. Below it: `coevo-experiment` (what an experiment
-//! is: configuration, presets, the pure EA), `coevo-store` (the database), `coevo-threads`
-//! (a machine's evaluation threads), `coevo-proto` and the science, `coevo-common`.
+//! is: configuration, presets, the pure EA), `coevo-store` (the database), `coevo-report`
+//! (reading results, which the single-robot commands also use), `coevo-threads` (a machine's
+//! evaluation threads), `coevo-proto` and the science, `coevo-common`.
 //!
 //! ## Layout
 //!
@@ -19,6 +20,7 @@
 //! * [`shutdown`]: the stop signal and the SIGTERM/SIGINT future.
 //! * [`progress`]: the progress bar or log lines.
 //! * [`telemetry`]: Prometheus metrics (`--metrics-listen`).
+//! * [`synthetic`]: synthetic results that cost microseconds, for tests of all the above.
 //! * [`bench_dispatch`]: `coevo bench-dispatch`: the coordinator's capacity with fake workers.
 //!
 //! Reading results (`report`, `fidelity`, `replay`, `export`, `status`) is the
@@ -47,4 +49,5 @@ pub mod progress;
 pub mod robot_eval;
 pub mod robots;
 pub mod shutdown;
+pub mod synthetic;
 pub mod telemetry;

@@ -8,9 +8,12 @@
 //!
 //! References are the paths of code (comments and doc links are not read) that start with
 //! `crate::`, `super::` or `self::`, `use` groups included; a path resolves to the deepest
-//! module it names. Crate roots are found from every `Cargo.toml` of the workspace (not the
-//! vendored rapier): `src/lib.rs`, `src/main.rs`, and the `path` of a `[lib]` or `[[bin]]`. Integration tests and
-//! benchmarks are crates of one file each, outside this check.
+//! module it names, following re-exports (`pub use`) to where a name is defined; a bare path
+//! counts when a glob import (`use super::*`) makes it name a module. Test code counts like any
+//! other. Crate roots are found from every `Cargo.toml` of the workspace (not the vendored
+//! rapier): `src/lib.rs`, `src/main.rs`, the `path` of a `[lib]` or `[[bin]]`, and every
+//! integration test and benchmark (`tests/x.rs`, `tests/x/main.rs`, `benches/...`). Not read:
+//! paths inside macros (`$crate::`), `#[path]` attributes.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -22,11 +25,30 @@ struct Module {
     file: PathBuf,
 }
 
-/// One arrow of code: from module `from` (a file) to the module path `to`, on `line`.
+/// One arrow of code: to the module path `to`, on `line`. With `exact > 0` (a bare path through
+/// a glob import, or a `use` of a bare name) it counts only if its first `exact` segments name
+/// a module.
 #[derive(Debug, Clone)]
 struct Reference {
     to: Vec<String>,
     line: usize,
+    exact: usize,
+}
+
+/// A name a module re-exports (`pub use`): `name` in module `at` stands for `target`.
+#[derive(Debug, Clone)]
+struct Reexport {
+    at: Vec<String>,
+    name: String,
+    target: Vec<String>,
+    exact: usize,
+}
+
+/// What a file's code says of other modules.
+#[derive(Debug, Default)]
+struct Said {
+    refs: Vec<Reference>,
+    reexports: Vec<Reexport>,
 }
 
 /// `text` without its comments (line and block) and with string and char literals blanked,
@@ -106,7 +128,7 @@ fn code_only(text: &str) -> String {
         } else if c == '\'' {
             // A char literal ('x', '\n', '\u{..}') or a lifetime ('a).
             let close = if next == Some('\\') {
-                (i + 2..b.len().min(i + 12)).find(|&j| b[j] == '\'')
+                (i + 3..b.len().min(i + 12)).find(|&j| b[j] == '\'')
             } else if b.get(i + 2) == Some(&'\'') {
                 Some(i + 2)
             } else {
@@ -138,53 +160,188 @@ fn ident_before(b: &[char], i: usize) -> bool {
     i > 0 && (is_ident(b[i - 1]) || b[i - 1] == '$')
 }
 
-/// The module paths a file's code refers to, `here` being the file's module path.
-fn references(text: &str, here: &[String]) -> Vec<Reference> {
+/// Path heads that never name a module of the crate.
+const KEYWORDS: &[&str] = &["crate", "super", "self", "Self", "std", "core", "alloc"];
+
+/// What the code of a file of module `here` refers to and re-exports. Inline modules
+/// (`mod tests { ... }`) are followed, so `super::` inside one means the file's module.
+fn references(text: &str, here: &[String]) -> Said {
     let code = code_only(text);
     let b: Vec<char> = code.chars().collect();
-    let mut out = Vec::new();
+    let mut said = Said::default();
+    let mut depth = 0usize;
+    let mut inline: Vec<(String, usize)> = Vec::new();
+    let mut pending_mod: Option<String> = None;
+    let mut globs: Vec<Vec<String>> = Vec::new();
+    let mut bare: Vec<(Vec<String>, Reference)> = Vec::new();
+    let line_at = |i: usize| b[..i].iter().filter(|&&c| c == '\n').count() + 1;
     let mut i = 0;
     while i < b.len() {
-        if ident_before(&b, i) || !(b[i] == 'c' || b[i] == 's') {
+        let c = b[i];
+        if c == '{' {
+            depth += 1;
+            if let Some(name) = pending_mod.take() {
+                inline.push((name, depth));
+            }
+            i += 1;
+            continue;
+        }
+        if c == '}' {
+            if inline.last().is_some_and(|(_, d)| *d == depth) {
+                inline.pop();
+            }
+            depth = depth.saturating_sub(1);
+            i += 1;
+            continue;
+        }
+        if c == ';' {
+            pending_mod = None;
+        }
+        if !is_ident(c) || ident_before(&b, i) || (i >= 2 && b[i - 1] == ':' && b[i - 2] == ':') {
             i += 1;
             continue;
         }
         let word: String = b[i..].iter().take_while(|&&c| is_ident(c)).collect();
-        let start: Vec<String> = match word.as_str() {
-            "crate" => Vec::new(),
-            "super" => here[..here.len().saturating_sub(1)].to_vec(),
-            "self" => here.to_vec(),
-            _ => {
-                i += word.len().max(1);
-                continue;
+        let scope: Vec<String> = here
+            .iter()
+            .cloned()
+            .chain(inline.iter().map(|(n, _)| n.clone()))
+            .collect();
+        let after = skip_space(&b, i + word.len());
+        if word == "mod" {
+            let name: String = b[after..].iter().take_while(|&&c| is_ident(c)).collect();
+            if !name.is_empty() {
+                pending_mod = Some(name);
             }
+            i = after;
+            continue;
+        }
+        // `use` and `pub use` (`pub(crate) use`, ...): the tree may start with a bare name.
+        let (is_use, public, tree_at) = if word == "use" {
+            let public = {
+                let before: String = b[..i]
+                    .iter()
+                    .rev()
+                    .take(16)
+                    .collect::<String>()
+                    .chars()
+                    .rev()
+                    .collect();
+                let t = before.trim_end();
+                t.ends_with("pub") || t.ends_with(')') && t.contains("pub(")
+            };
+            (true, public, after)
+        } else {
+            (false, false, i)
         };
-        let mut j = i + word.len();
+        let head: String = b[tree_at..].iter().take_while(|&&c| is_ident(c)).collect();
+        if head.is_empty() {
+            i = if is_use { tree_at } else { i + 1 };
+            continue;
+        }
+        let mut j = tree_at + head.len();
         if b.get(j) != Some(&':') || b.get(j + 1) != Some(&':') {
-            i = j;
+            // `use name;` of a bare name, or an identifier that starts no path.
+            if is_use && !head.is_empty() && !KEYWORDS.contains(&head.as_str()) {
+                let mut to = scope.clone();
+                to.push(head.clone());
+                let exact = to.len();
+                if public {
+                    said.reexports.push(Reexport {
+                        at: scope.clone(),
+                        name: head.clone(),
+                        target: to.clone(),
+                        exact,
+                    });
+                }
+                said.refs.push(Reference {
+                    to,
+                    line: line_at(i),
+                    exact,
+                });
+            }
+            i = if is_use {
+                tree_at
+            } else {
+                i + word.len().max(1)
+            };
             continue;
         }
         j += 2;
-        let line = b[..i].iter().filter(|&&c| c == '\n').count() + 1;
+        let (start, exact) = match head.as_str() {
+            "crate" => (Vec::new(), 0),
+            "super" => (scope[..scope.len().saturating_sub(1)].to_vec(), 0),
+            "self" => (scope.clone(), 0),
+            _ if KEYWORDS.contains(&head.as_str()) => {
+                i = j;
+                continue;
+            }
+            _ => {
+                let mut p = scope.clone();
+                p.push(head.clone());
+                (p, scope.len() + 1)
+            }
+        };
+        let line = line_at(i);
         let mut paths = Vec::new();
         j = path_tail(&b, j, start, &mut paths);
-        out.extend(paths.into_iter().map(|to| Reference { to, line }));
+        for (to, glob) in paths {
+            if glob {
+                globs.push(to.clone());
+            }
+            if public && let Some(name) = to.last().filter(|_| !glob) {
+                said.reexports.push(Reexport {
+                    at: scope.clone(),
+                    name: name.clone(),
+                    target: to.clone(),
+                    exact,
+                });
+            }
+            let r = Reference { to, line, exact };
+            if exact > 0 && !is_use {
+                // A bare path: a child of this module, or a name a glob import brought in.
+                bare.push((scope.clone(), r.clone()));
+            }
+            said.refs.push(r);
+        }
         i = j;
     }
-    out
+    // A bare path `x::y` in a file with `use G::*` may be `G::x::y`.
+    for (scope, r) in bare {
+        let rest = &r.to[scope.len()..];
+        for g in &globs {
+            let mut to = g.clone();
+            to.extend_from_slice(rest);
+            said.refs.push(Reference {
+                to,
+                line: r.line,
+                exact: g.len() + 1,
+            });
+        }
+    }
+    said
+}
+
+fn skip_space(b: &[char], mut j: usize) -> usize {
+    while b.get(j).is_some_and(|c| c.is_whitespace()) {
+        j += 1;
+    }
+    j
 }
 
 /// Reads a path's tail at `j` (after a `::`): `a::b::c`, `a::{b, c::d}`, `super::x`, `*`;
-/// pushes every full path onto `out`; returns where it ended.
+/// pushes every full path onto `out` (with whether it ends in a glob); returns where it ended.
 fn path_tail(
     b: &[char],
     mut j: usize,
     mut prefix: Vec<String>,
-    out: &mut Vec<Vec<String>>,
+    out: &mut Vec<(Vec<String>, bool)>,
 ) -> usize {
     loop {
-        while b.get(j).is_some_and(|c| c.is_whitespace()) {
-            j += 1;
+        j = skip_space(b, j);
+        if b.get(j) == Some(&'*') {
+            out.push((prefix, true));
+            return j + 1;
         }
         if b.get(j) == Some(&'{') {
             j += 1;
@@ -210,7 +367,7 @@ fn path_tail(
         }
         let ident: String = b[j..].iter().take_while(|&&c| is_ident(c)).collect();
         if ident.is_empty() {
-            out.push(prefix);
+            out.push((prefix, false));
             return j;
         }
         j += ident.len();
@@ -224,7 +381,7 @@ fn path_tail(
         if b.get(j) == Some(&':') && b.get(j + 1) == Some(&':') {
             j += 2;
         } else {
-            out.push(prefix);
+            out.push((prefix, false));
             return j;
         }
     }
@@ -303,12 +460,49 @@ fn circles(modules: &[Module], read: impl Fn(&Path) -> String) -> Vec<String> {
             .find(|q| known.contains(q))
             .unwrap_or_default()
     };
+    let said: Vec<Said> = modules
+        .iter()
+        .map(|m| references(&read(&m.file), &m.path))
+        .collect();
+    let mut reexports: BTreeMap<(Vec<String>, String), (Vec<String>, usize)> = BTreeMap::new();
+    for r in said.iter().flat_map(|s| &s.reexports) {
+        reexports.insert((r.at.clone(), r.name.clone()), (r.target.clone(), r.exact));
+    }
+    let names_module = |p: &[String], exact: usize| {
+        exact == 0 || (p.len() >= exact && known.contains(&p[..exact]))
+    };
+    // The module a path leads to: its deepest module, following re-exports (`pub use`) of the
+    // name after it to where that name is defined.
+    let resolve = |p: &[String]| -> Vec<String> {
+        let mut p = p.to_vec();
+        for _ in 0..16 {
+            let d = deepest(&p);
+            let Some(next) = p.get(d.len()) else {
+                return d;
+            };
+            let Some((target, exact)) = reexports.get(&(d.clone(), next.clone())) else {
+                return d;
+            };
+            if !names_module(target, *exact) {
+                return d;
+            }
+            let mut q = target.clone();
+            q.extend_from_slice(&p[d.len() + 1..]);
+            if q == p {
+                return d;
+            }
+            p = q;
+        }
+        deepest(&p)
+    };
     // For each folder (a module with children): arrows between its children, with a witness.
     let mut arrows: BTreeMap<Vec<String>, BTreeMap<(String, String), String>> = BTreeMap::new();
-    for m in modules {
-        let text = read(&m.file);
-        for r in references(&text, &m.path) {
-            let to = deepest(&r.to);
+    for (m, said) in modules.iter().zip(&said) {
+        for r in &said.refs {
+            if !names_module(&r.to, r.exact) {
+                continue;
+            }
+            let to = resolve(&r.to);
             // The deepest common ancestor of the two, and the children of it they lie under.
             let common = m.path.iter().zip(&to).take_while(|(a, b)| a == b).count();
             if common == m.path.len() || common == to.len() {
@@ -413,6 +607,20 @@ fn crate_roots(workspace: &Path) -> Vec<PathBuf> {
                 roots.push(dir.join(file));
             }
         }
+        // Integration tests and benchmarks: `tests/x.rs` or `tests/x/main.rs`, each a crate.
+        for folder in ["tests", "benches"] {
+            let Ok(entries) = std::fs::read_dir(dir.join(folder)) else {
+                continue;
+            };
+            for e in entries {
+                let p = e.unwrap().path();
+                if p.extension().is_some_and(|x| x == "rs") {
+                    roots.push(p);
+                } else if p.join("main.rs").exists() {
+                    roots.push(p.join("main.rs"));
+                }
+            }
+        }
         let mut section = String::new();
         for line in text.lines() {
             let line = line.trim();
@@ -454,18 +662,42 @@ fn no_module_of_the_workspace_is_in_a_circle() {
         );
     }
     let mut all = Vec::new();
-    let mut counted = 0;
+    let mut seen = BTreeSet::new();
     for root in &roots {
         let modules = crate_modules(root);
-        counted += modules.len();
+        let crate_dir = root.strip_prefix(workspace).unwrap().display().to_string();
+        for m in &modules {
+            seen.insert(format!("{crate_dir}: {}", m.path.join("::")));
+        }
         for c in circles(&modules, |f| std::fs::read_to_string(f).unwrap()) {
-            all.push(format!(
-                "{}: {c}",
-                root.strip_prefix(workspace).unwrap().display()
-            ));
+            all.push(format!("{crate_dir}: {c}"));
         }
     }
-    assert!(counted > 60, "only {counted} modules found");
+    // Modules the check must see, a few in each crate (a parser that lost them would pass).
+    for expected in [
+        "common/src/lib.rs: body::module",
+        "common/src/lib.rs: scene::world",
+        "common/src/lib.rs: measures::ted",
+        "common/src/lib.rs: genotype::cppn",
+        "proto/src/lib.rs: outcome",
+        "coordinator/src/lib.rs: dispatch::queue",
+        "coordinator/src/lib.rs: dispatch::tests",
+        "coordinator/src/lib.rs: driver",
+        "coordinator/src/bin/coevo/main.rs: args",
+        "coordinator/store/src/lib.rs: write",
+        "coordinator/report/src/lib.rs: report::figures",
+        "coordinator/experiment/src/lib.rs: ea",
+        "worker/threads/src/lib.rs: spare_threads",
+        "tests/tests/system/main.rs: cluster",
+        "common/tests/algorithms/main.rs: physics",
+        "coordinator/tests/commands/main.rs: dispatch_faults",
+    ] {
+        assert!(
+            seen.contains(expected),
+            "{expected} not found among {seen:?}"
+        );
+    }
+    assert!(seen.len() > 100, "only {} modules found", seen.len());
     assert!(
         all.is_empty(),
         "circles between modules:\n{}",
@@ -482,9 +714,18 @@ use super::c::D; // crate::not_this
 /* crate::nor_this */
 fn f() { let s = "crate::nor_string"; self::inner::g(); crate::top(); }
 macro_rules! m { () => { $crate::macro_path() } }
+#[cfg(test)]
+mod tests {
+    use super::Y;
+    fn g() { let q = '\''; super::super::c::Z(); }
+}
+pub use crate::far::Name;
 "#;
-    let got: Vec<String> = references(text, &here)
-        .into_iter()
+    let said = references(text, &here);
+    let got: Vec<String> = said
+        .refs
+        .iter()
+        .filter(|r| r.exact == 0)
         .map(|r| format!("{}@{}", r.to.join("::"), r.line))
         .collect();
     assert_eq!(
@@ -495,9 +736,43 @@ macro_rules! m { () => { $crate::macro_path() } }
             "z::v::Q@2",
             "a::c::D@3",
             "a::b::inner::g@5",
-            "top@5"
+            "top@5",
+            // Inside the inline module `tests`, `super` is the file's module.
+            "a::b::Y@9",
+            "a::c::Z@10",
+            "far::Name@12"
         ]
     );
+    assert_eq!(said.reexports.len(), 1);
+    assert_eq!(said.reexports[0].at, here);
+    assert_eq!(said.reexports[0].name, "Name");
+}
+
+#[test]
+fn a_circle_through_a_glob_import_and_a_reexport_is_found() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, text).unwrap();
+    };
+    w("lib.rs", "pub mod a;\npub mod b;\n");
+    w("b/mod.rs", "pub mod inner;\npub use inner::Thing;\n");
+    w(
+        "b/inner.rs",
+        "use super::super::a::X;\n#[cfg(test)]\nmod tests {\n    use super::Thing;\n}\n",
+    );
+    // `b::Thing` through the glob import of the crate root, and `Thing` re-exported by `b`
+    // from `b::inner`.
+    w("a.rs", "use super::*;\nfn f() {\n    b::Thing::new();\n}\n");
+    let modules = crate_modules(&dir.path().join("lib.rs"));
+    assert_eq!(modules.len(), 4);
+    let found = circles(&modules, |f| std::fs::read_to_string(f).unwrap());
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].contains("a.rs:3 uses b::inner"), "{}", found[0]);
+    // Without the glob import there is no way from a to b.
+    w("a.rs", "fn f() {\n    b::Thing::new();\n}\n");
+    assert!(circles(&modules, |f| std::fs::read_to_string(f).unwrap()).is_empty());
 }
 
 #[test]

@@ -2,8 +2,8 @@
 //! heartbeats, results from anyone, poison jobs, stall grace, draining.
 
 use super::*;
+use crate::synthetic::synthetic;
 use coevo_common::outcome::FailureKind;
-use coevo_threads::eval_fn::synthetic;
 
 const V: (u32, u32) = (coevo_proto::PROTOCOL_VERSION, coevo_common::SCIENCE_VERSION);
 

@@ -7,7 +7,7 @@
 //!
 //! ## Layout
 //!
-//! * [`eval_fn`]: what a thread does with a job: the science, or synthetic results for tests;
+//! * [`eval_fn`]: what a thread does with a job ([`eval_fn::EvalFn`]), and the science as one;
 //! * [`spare_threads`]: the pool of a machine's evaluation threads, and the episodes of a
 //!   batch run on the idle ones (same bits however many);
 //! * this file: [`thread_cpu_seconds`], [`evaluate_timed`], [`evaluate_caught`],

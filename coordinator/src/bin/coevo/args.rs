@@ -5,6 +5,7 @@ use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};
 use coevo_common::scene::CollisionShapes;
 use coevo_coordinator::execution::ExecutionFlags;
+use coevo_experiment::config::Preset;
 use coevo_store::JournalMode;
 use std::path::PathBuf;
 
@@ -182,8 +183,8 @@ pub enum Command {
 pub struct ConfigArgs {
     /// The starting configuration: paper (the paper's numbers), quick (about 13 minutes of
     /// 2 cores for a run), smoke (seconds, for tests).
-    #[arg(long, default_value = "paper", conflicts_with = "resume")]
-    pub preset: String,
+    #[arg(long, default_value = "paper", conflicts_with = "resume", value_parser = named::<Preset>)]
+    pub preset: Preset,
     /// A TOML file laid over the preset (any key of the configuration), and the coordinator's
     /// `[dispatch]` settings. With --resume only its `[dispatch]` table is read (a resumed
     /// experiment keeps its stored configuration).

@@ -1,4 +1,7 @@
 //! `coevo`: parses the command line, runs the library, prints the result or a one-line error.
+//!
+//! * [`args`]: the clap definition of every command, flag and help text;
+//! * this file: each command's glue (settings from the flags, the library call, the printing).
 
 use anyhow::{Context, Result};
 use clap::Parser;
@@ -9,7 +12,7 @@ use coevo_coordinator::driver;
 use coevo_coordinator::execution::{self, DispatchFile, ExecutionConfig, ExperimentSource};
 use coevo_coordinator::progress::{Progress, ProgressMode};
 use coevo_coordinator::{bench, body_inspect, json_output, robot_eval};
-use coevo_experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_experiment::config::{ConfigError, ExperimentConfig};
 use coevo_experiment::study_plan;
 use coevo_report::export;
 use coevo_store::Store;
@@ -334,10 +337,7 @@ fn experiment_command(
     }
     let settings = ExecutionConfig::try_from(&flags)?;
     let source = ExperimentSource {
-        preset: config
-            .preset
-            .parse::<Preset>()
-            .map_err(anyhow::Error::msg)?,
+        preset: config.preset,
         keys,
         seed: config.seed,
     };
