@@ -30,14 +30,7 @@ pub fn bin_dir() -> &'static Path {
         if !dir.join("coevo").exists() || !dir.join("coevo-worker").exists() {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let status = Command::new(cargo)
-                .args([
-                    "build",
-                    "--bins",
-                    "-p",
-                    "coevo-coordinator",
-                    "-p",
-                    "coevo-worker",
-                ])
+                .args(["build", "--bins", "-p", "coevo-cli", "-p", "coevo-worker"])
                 .status()
                 .expect("cargo build");
             assert!(status.success(), "building the binaries failed");

@@ -15,14 +15,109 @@
 
 use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, service};
 use crate::evaluator::{Evaluator, QueueEvaluator};
-use crate::shutdown::StopSignal;
 use coevo_common::evaluate::placeholder;
 use coevo_experiment::config::Preset;
 use coevo_experiment::ea::{self, Individual};
-use coevo_store::Store;
-use serde_json::{Value, json};
+use coevo_store::{Store, StoreError};
+use serde::{Deserialize, Serialize};
 use std::io::BufRead;
 use std::time::{Duration, Instant};
+
+/// Why the benchmark could not measure.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchDispatchError {
+    /// A file, the runtime, the socket or the fake workers' process.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The benchmark's database.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A job or result that does not decode, or a result that does not answer its job.
+    #[error("{0}")]
+    Wire(String),
+    /// The fake workers failed, exited early or did not all register.
+    #[error("{0}")]
+    Workers(String),
+    /// A fake worker's gRPC call or connection failed for good (the message names it).
+    #[error("{0}")]
+    Grpc(String),
+}
+
+impl From<coevo_proto::convert::WireError> for BenchDispatchError {
+    fn from(e: coevo_proto::convert::WireError) -> Self {
+        BenchDispatchError::Wire(e.to_string())
+    }
+}
+
+/// What the fake workers measured, the one JSON line their process prints.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ClientFigures {
+    /// Leases timed (fetches that found a job waiting, after the first).
+    pub leases: usize,
+    /// The median lease latency (ms).
+    pub lease_latency_p50_ms: f64,
+    /// The 99th percentile lease latency (ms).
+    pub lease_latency_p99_ms: f64,
+    /// Heartbeats sent.
+    pub heartbeats: u64,
+    /// The fake workers' wall time (s).
+    pub seconds: f64,
+}
+
+/// What `coevo bench-dispatch` measured (`--json`: these keys; text: one line).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchDispatchReport {
+    /// Fake workers registered.
+    pub workers_connected: usize,
+    /// Slots of each.
+    pub slots_per_worker: u32,
+    /// Jobs evaluated and stored.
+    pub jobs: usize,
+    /// Bytes of one job's whole brain.
+    pub job_brain_bytes: usize,
+    /// Mean bytes a fetch answer carries per job.
+    pub job_wire_bytes_mean: f64,
+    /// First lease to the last result stored and checkpointed (s).
+    pub seconds: f64,
+    /// Jobs per second, end to end.
+    pub jobs_per_second: f64,
+    /// What checking one result against its job costs (us).
+    pub check_result_us_per_job: f64,
+    /// The median lease latency (ms).
+    pub lease_latency_p50_ms: f64,
+    /// The 99th percentile lease latency (ms).
+    pub lease_latency_p99_ms: f64,
+    /// Leases timed.
+    pub lease_latency_samples: usize,
+    /// Heartbeats per second received.
+    pub heartbeats_per_second: f64,
+    /// The workers' heartbeat interval (ms).
+    pub heartbeat_interval_ms: u64,
+    /// The coordinator's resident memory before the batch (MB).
+    pub rss_before_batch_mb: f64,
+    /// The coordinator's peak resident memory (MB).
+    pub peak_rss_mb: f64,
+}
+
+impl std::fmt::Display for BenchDispatchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} jobs through {} workers x {} slots in {:.2} s: {:.0} jobs/s (checking a result against its job: {:.0} us); lease latency p50 {:.2} ms, p99 {:.2} ms; {:.0} heartbeats/s; coordinator memory {:.0} MB before the batch, peak {:.0} MB",
+            self.jobs,
+            self.workers_connected,
+            self.slots_per_worker,
+            self.seconds,
+            self.jobs_per_second,
+            self.check_result_us_per_job,
+            self.lease_latency_p50_ms,
+            self.lease_latency_p99_ms,
+            self.heartbeats_per_second,
+            self.rss_before_batch_mb,
+            self.peak_rss_mb
+        )
+    }
+}
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -55,7 +150,7 @@ pub fn resident_mb() -> (f64, f64) {
 pub fn run(
     options: &BenchDispatchOptions,
     worker_command: std::process::Command,
-) -> anyhow::Result<Value> {
+) -> Result<BenchDispatchReport, BenchDispatchError> {
     let dir = tempfile::tempdir()?;
     let mut store = Store::create(&dir.path().join("bench.sqlite"))?;
     // As a study's driver stores: checkpoints on their own thread.
@@ -109,8 +204,9 @@ pub fn run(
                 &sent.brain_rows,
                 &sent.brain,
             )?;
-            coevo_common::evaluate::check_result(&job, result)
-                .map_err(|e| anyhow::anyhow!("a fake result does not answer its job: {e}"))?;
+            coevo_common::evaluate::check_result(&job, result).map_err(|e| {
+                BenchDispatchError::Wire(format!("a fake result does not answer its job: {e}"))
+            })?;
         }
         t.elapsed().as_secs_f64() * 1e6 / wired.len().max(1) as f64
     };
@@ -150,14 +246,16 @@ pub fn run(
     while dispatch.workers().len() < options.workers {
         if t0.elapsed() > Duration::from_secs(120) {
             let _ = child.kill();
-            anyhow::bail!(
+            return Err(BenchDispatchError::Workers(format!(
                 "only {} of {} fake workers registered within 120 s",
                 dispatch.workers().len(),
                 options.workers
-            );
+            )));
         }
         if let Some(status) = child.try_wait()? {
-            anyhow::bail!("the fake workers exited early ({status})");
+            return Err(BenchDispatchError::Workers(format!(
+                "the fake workers exited early ({status})"
+            )));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -166,14 +264,13 @@ pub fn run(
     // instead of leaving it waiting for results that cannot come.
     let child = std::sync::Arc::new(std::sync::Mutex::new(child));
     let batch_done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let halt = StopSignal::new();
     let watchdog = {
-        let (child, batch_done, halt) = (child.clone(), batch_done.clone(), halt.clone());
+        let (child, batch_done, dispatch) = (child.clone(), batch_done.clone(), dispatch.clone());
         std::thread::spawn(move || {
             while !batch_done.load(std::sync::atomic::Ordering::SeqCst) {
                 let exited = child.lock().map(|mut c| c.try_wait()).ok();
                 if let Some(Ok(Some(status))) = exited {
-                    halt.stop();
+                    dispatch.stop();
                     return Some(status);
                 }
                 std::thread::sleep(Duration::from_millis(100));
@@ -185,7 +282,6 @@ pub fn run(
         dispatch.clone(),
         0,
         coevo_threads::eval_fn::science(0),
-        halt,
         Duration::from_secs(1),
     );
     let start = Instant::now();
@@ -198,7 +294,7 @@ pub fn run(
         let mut individuals = Vec::with_capacity(group.len());
         for (i, outcome) in group {
             let c = &candidates[i];
-            let evaluated = outcome.map_err(|e| anyhow::anyhow!("{e}"))?;
+            let evaluated = outcome.map_err(|e| BenchDispatchError::Workers(e.to_string()))?;
             individuals.push(Individual {
                 id: c.id,
                 generation: 0,
@@ -214,16 +310,16 @@ pub fn run(
         store.insert_individuals(&rows)?;
         stored += rows.len();
         kept.extend(individuals);
-        Ok::<(), anyhow::Error>(())
+        Ok::<(), BenchDispatchError>(())
     })?;
     // Until every stored page is in the database file too: the log's checkpoints count.
     store.checkpoint()?;
     let seconds = start.elapsed().as_secs_f64();
     batch_done.store(true, std::sync::atomic::Ordering::SeqCst);
     if let Ok(Some(status)) = watchdog.join() {
-        anyhow::bail!(
+        return Err(BenchDispatchError::Workers(format!(
             "the fake workers exited during the batch ({status}); see their errors above"
-        );
+        )));
     }
     let (peak_mb, _) = resident_mb();
     drop(kept);
@@ -231,37 +327,35 @@ pub fn run(
     dispatch.complete_study();
     let mut line = String::new();
     std::io::BufReader::new(stdout).read_line(&mut line)?;
-    let status = child
-        .lock()
-        .map_err(|_| anyhow::anyhow!("poisoned"))?
-        .wait()?;
+    let status = child.lock().unwrap_or_else(|p| p.into_inner()).wait()?;
     let _ = stop.send(());
     let _ = runtime.block_on(async { tokio::time::timeout(Duration::from_secs(5), served).await });
     runtime.shutdown_timeout(Duration::from_secs(1));
     if !status.success() {
-        anyhow::bail!("the fake workers failed ({status})");
+        return Err(BenchDispatchError::Workers(format!(
+            "the fake workers failed ({status})"
+        )));
     }
-    let clients: Value = serde_json::from_str(line.trim())
-        .map_err(|e| anyhow::anyhow!("the fake workers' figures `{}`: {e}", line.trim()))?;
-    let heartbeats = clients["heartbeats"].as_f64().unwrap_or(0.0);
-    let client_seconds = clients["seconds"].as_f64().unwrap_or(0.0).max(1e-9);
-    Ok(json!({
-        "workers_connected": connected,
-        "slots_per_worker": options.slots,
-        "jobs": stored,
-        "job_brain_bytes": batch.first().map_or(0, |b| b.job.brain.weights().len() * 8),
-        "job_wire_bytes_mean": wire_bytes_mean,
-        "seconds": seconds,
-        "jobs_per_second": stored as f64 / seconds,
-        "check_result_us_per_job": check,
-        "lease_latency_p50_ms": clients["lease_latency_p50_ms"],
-        "lease_latency_p99_ms": clients["lease_latency_p99_ms"],
-        "lease_latency_samples": clients["leases"],
-        "heartbeats_per_second": heartbeats / client_seconds,
-        "heartbeat_interval_ms": options.dispatch.heartbeat_interval.as_millis() as u64,
-        "rss_before_batch_mb": before_mb,
-        "peak_rss_mb": peak_mb,
-    }))
+    let clients: ClientFigures = serde_json::from_str(line.trim()).map_err(|e| {
+        BenchDispatchError::Workers(format!("the fake workers' figures `{}`: {e}", line.trim()))
+    })?;
+    Ok(BenchDispatchReport {
+        workers_connected: connected,
+        slots_per_worker: options.slots,
+        jobs: stored,
+        job_brain_bytes: batch.first().map_or(0, |b| b.job.brain.weights().len() * 8),
+        job_wire_bytes_mean: wire_bytes_mean,
+        seconds,
+        jobs_per_second: stored as f64 / seconds,
+        check_result_us_per_job: check,
+        lease_latency_p50_ms: clients.lease_latency_p50_ms,
+        lease_latency_p99_ms: clients.lease_latency_p99_ms,
+        lease_latency_samples: clients.leases,
+        heartbeats_per_second: clients.heartbeats as f64 / clients.seconds.max(1e-9),
+        heartbeat_interval_ms: options.dispatch.heartbeat_interval.as_millis() as u64,
+        rss_before_batch_mb: before_mb,
+        peak_rss_mb: peak_mb,
+    })
 }
 
 /// A result of a real result's size for `job`: a learned weight for every weight its body's
@@ -285,6 +379,7 @@ pub mod fake_workers {
     //! the coordinator says the batch is complete they print one JSON line (lease latencies,
     //! heartbeats, seconds) and exit.
 
+    use super::{BenchDispatchError, ClientFigures};
     use coevo_proto::v1::coordinator_client::CoordinatorClient;
     use coevo_proto::v1::{
         FetchJobsRequest, HeartbeatRequest, RegisterRequest, ReportResultRequest, WorkerState,
@@ -304,14 +399,21 @@ pub mod fake_workers {
     }
 
     /// Runs `workers` fake workers with `slots` slots against `url` until the coordinator's
-    /// batch is complete; returns the JSON line to print.
-    pub fn run(url: &str, token: &str, workers: usize, slots: u32) -> anyhow::Result<String> {
+    /// batch is complete; returns what they measured (printed as one JSON line).
+    pub fn run(
+        url: &str,
+        token: &str,
+        workers: usize,
+        slots: u32,
+    ) -> Result<ClientFigures, BenchDispatchError> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
             .build()?;
         let tally = Arc::new(Tally::default());
-        let header: MetadataValue<_> = format!("Bearer {token}").parse()?;
+        let header: MetadataValue<_> = format!("Bearer {token}")
+            .parse()
+            .map_err(|e| BenchDispatchError::Grpc(format!("the token as a gRPC header: {e}")))?;
         let start = Instant::now();
         runtime.block_on(async {
             let mut all = tokio::task::JoinSet::new();
@@ -320,9 +422,11 @@ pub mod fake_workers {
                 all.spawn(async move { worker(w, &url, header, slots, tally).await });
             }
             while let Some(done) = all.join_next().await {
-                done??;
+                done.map_err(|e| {
+                    BenchDispatchError::Workers(format!("a fake worker's task failed: {e}"))
+                })??;
             }
-            Ok::<(), anyhow::Error>(())
+            Ok::<(), BenchDispatchError>(())
         })?;
         let seconds = start.elapsed().as_secs_f64();
         let mut l = tally
@@ -335,14 +439,13 @@ pub mod fake_workers {
             l.get(((l.len() as f64 - 1.0) * q).round().max(0.0) as usize)
                 .map_or(0.0, |us| *us as f64 / 1000.0)
         };
-        Ok(serde_json::json!({
-            "leases": l.len(),
-            "lease_latency_p50_ms": quantile(0.5),
-            "lease_latency_p99_ms": quantile(0.99),
-            "heartbeats": tally.heartbeats.load(Ordering::Relaxed),
-            "seconds": seconds,
+        Ok(ClientFigures {
+            leases: l.len(),
+            lease_latency_p50_ms: quantile(0.5),
+            lease_latency_p99_ms: quantile(0.99),
+            heartbeats: tally.heartbeats.load(Ordering::Relaxed),
+            seconds,
         })
-        .to_string())
     }
 
     async fn worker(
@@ -351,12 +454,12 @@ pub mod fake_workers {
         header: MetadataValue<tonic::metadata::Ascii>,
         slots: u32,
         tally: Arc<Tally>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), BenchDispatchError> {
+        let grpc = |e: String| BenchDispatchError::Grpc(format!("fake worker {w}: {e}"));
+        let endpoint = tonic::transport::Endpoint::from_shared(url.to_string())
+            .map_err(|e| grpc(e.to_string()))?;
         let channel = loop {
-            match tonic::transport::Endpoint::from_shared(url.to_string())?
-                .connect()
-                .await
-            {
+            match endpoint.clone().connect().await {
                 Ok(c) => break c,
                 Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
             }
@@ -382,7 +485,7 @@ pub mod fake_workers {
                 .await
             {
                 Ok(r) => break r.into_inner(),
-                Err(s) if pause > Duration::from_secs(20) => return Err(s.into()),
+                Err(s) if pause > Duration::from_secs(20) => return Err(grpc(s.to_string())),
                 Err(_) => {
                     tokio::time::sleep(pause).await;
                     pause *= 2;
@@ -427,7 +530,12 @@ pub mod fake_workers {
         let mut backoff = Duration::from_millis(50);
         let idle = Arc::new(tokio::sync::Semaphore::new(slots as usize));
         loop {
-            let mut permits = vec![idle.clone().acquire_owned().await?];
+            let mut permits = vec![
+                idle.clone()
+                    .acquire_owned()
+                    .await
+                    .map_err(|e| grpc(e.to_string()))?,
+            ];
             while permits.len() < 64
                 && let Ok(p) = idle.clone().try_acquire_owned()
             {
@@ -444,9 +552,9 @@ pub mod fake_workers {
             {
                 Ok(a) => a.into_inner(),
                 Err(s) if s.code() == tonic::Code::NotFound => {
-                    anyhow::bail!(
+                    return Err(BenchDispatchError::Workers(format!(
                         "fake worker {w} was dropped by the coordinator (its heartbeats came too late: this machine cannot carry that many workers at this heartbeat interval; try --heartbeat-interval-ms 2000)"
-                    );
+                    )));
                 }
                 Err(s) => {
                     // An overloaded coordinator (or this process) is retried, as a real

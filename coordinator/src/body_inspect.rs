@@ -1,16 +1,20 @@
 //! `coevo body ...`: measure, compare, develop and sample bodies from JSON files.
 //!
-//! Every function returns the JSON value the command prints, or an [`InspectError`] that
-//! names the file and what is wrong with it.
+//! Every command's function returns a typed report, or an [`InspectError`] that names the
+//! file and what is wrong with it. A report serialises to the JSON the command prints (indented
+//! by [`crate::json_output::pretty`]; these commands have no text form).
 
-use coevo_common::body::{BodyTree, place};
+use coevo_common::body::{BodyTree, Cell, place};
 use coevo_common::develop::{DevelopConfig, QueryMechanism, develop};
 use coevo_common::genotype::BodyGenotype;
 use coevo_common::genotype::cppn::{CppnMutationConfig, InnovationTracker};
+use coevo_common::measures::Measures;
 use coevo_common::measures::traits::{cells, measure_placed};
 use coevo_common::measures::tree_edit_distance;
 use coevo_common::rng::{Purpose, Seed, StreamId, stream};
-use serde_json::{Map, Value, json};
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// Why a body command failed.
@@ -81,30 +85,77 @@ pub fn read_genome(path: &Path) -> Result<BodyGenotype, InspectError> {
     })
 }
 
-/// The measures of a tree with its cells, as `coevo body measures` prints them.
-pub fn measures_json(tree: &BodyTree, max_modules: usize) -> Value {
-    let placed = place(tree.root()).expect("a BodyTree is placeable by construction");
-    let mut obj = match serde_json::to_value(measure_placed(&placed, max_modules)) {
-        Ok(Value::Object(o)) => o,
-        _ => Map::new(),
-    };
-    let mut map = Map::new();
-    for (path, cell) in cells(&placed) {
-        map.insert(path, json!(cell));
+/// Every module's grid cell by its path, in placement order: a JSON object.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cells(pub Vec<(String, Cell)>);
+
+impl Serialize for Cells {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(self.0.len()))?;
+        for (path, cell) in &self.0 {
+            map.serialize_entry(path, cell)?;
+        }
+        map.end()
     }
-    obj.insert("cells".into(), Value::Object(map));
-    Value::Object(obj)
+}
+
+/// `coevo body measures`: every measure (JSON keys in [`Measures`]' field order), then
+/// `cells`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeasuresReport {
+    /// The measures.
+    #[serde(flatten)]
+    pub measures: Measures,
+    /// Every module's cell.
+    pub cells: Cells,
+}
+
+impl MeasuresReport {
+    /// The measures of `tree` (`max_modules` scales its relative size) with its cells.
+    pub fn of(tree: &BodyTree, max_modules: usize) -> MeasuresReport {
+        let placed = place(tree.root()).expect("a BodyTree is placeable by construction");
+        MeasuresReport {
+            measures: measure_placed(&placed, max_modules),
+            cells: Cells(cells(&placed)),
+        }
+    }
+}
+
+/// `coevo body ted`: the tree-edit distance of two bodies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct TedReport {
+    /// The distance.
+    pub ted: usize,
+}
+
+/// `coevo body random`: a random genotype and the body it develops into.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RandomBody {
+    /// The genotype.
+    pub genome: BodyGenotype,
+    /// Its body.
+    pub tree: BodyTree,
+}
+
+/// `coevo body develop`: the developed body, serialised as the JSON tree format.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct DevelopedBody {
+    /// The body.
+    pub tree: BodyTree,
 }
 
 /// `coevo body measures`.
-pub fn measures(path: &Path, max_modules: usize) -> Result<Value, InspectError> {
-    Ok(measures_json(&read_tree(path)?, max_modules))
+pub fn measures(path: &Path, max_modules: usize) -> Result<MeasuresReport, InspectError> {
+    Ok(MeasuresReport::of(&read_tree(path)?, max_modules))
 }
 
 /// `coevo body ted`.
-pub fn ted(a: &Path, b: &Path) -> Result<Value, InspectError> {
+pub fn ted(a: &Path, b: &Path) -> Result<TedReport, InspectError> {
     let (a, b) = (read_tree(a)?, read_tree(b)?);
-    Ok(json!({ "ted": tree_edit_distance(&a, &b) }))
+    Ok(TedReport {
+        ted: tree_edit_distance(&a, &b),
+    })
 }
 
 fn develop_config(max_modules: usize) -> DevelopConfig {
@@ -116,7 +167,7 @@ fn develop_config(max_modules: usize) -> DevelopConfig {
 
 /// `coevo body random`: the genotype of seed `seed` (the initial-body stream of a run with
 /// that seed, individual 0, with a fresh innovation tracker) and its body.
-pub fn random(mechanism: QueryMechanism, seed: u64, max_modules: usize) -> Value {
+pub fn random(mechanism: QueryMechanism, seed: u64, max_modules: usize) -> RandomBody {
     let mut rng = stream(
         Seed(seed),
         StreamId {
@@ -128,7 +179,7 @@ pub fn random(mechanism: QueryMechanism, seed: u64, max_modules: usize) -> Value
     let mut tracker = InnovationTracker::new();
     let genome = BodyGenotype::random(&mut tracker, &CppnMutationConfig::default(), &mut rng);
     let tree = develop(&genome, mechanism, &develop_config(max_modules));
-    json!({ "genome": genome, "tree": tree })
+    RandomBody { genome, tree }
 }
 
 /// `coevo body develop`.
@@ -136,7 +187,9 @@ pub fn develop_file(
     path: &Path,
     mechanism: QueryMechanism,
     max_modules: usize,
-) -> Result<Value, InspectError> {
+) -> Result<DevelopedBody, InspectError> {
     let genome = read_genome(path)?;
-    Ok(develop(&genome, mechanism, &develop_config(max_modules)).to_json())
+    Ok(DevelopedBody {
+        tree: develop(&genome, mechanism, &develop_config(max_modules)),
+    })
 }

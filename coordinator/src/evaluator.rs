@@ -9,14 +9,15 @@
 //! (`coevo_threads::spare_threads`; same bits).
 //!
 //! A finished job carries the CPU time it took where it ran ([`Evaluated`]), for the report's
-//! compute table (bookkeeping, not science: it never enters a result or the export). While a
-//! batch runs the evaluator wakes every 200 ms to check for a stop; on a stop it stops leasing
-//! and waits at most the drain timeout for the jobs in flight. Every job of a batch is
+//! compute table (bookkeeping, not science: it never enters a result or the export). A stop
+//! is the dispatch's [`Lifecycle`](crate::dispatch::Lifecycle) leaving `Open`: the
+//! evaluator sleeps until an outcome or a change of the dispatch arrives on the batch's
+//! channel, and once the dispatch no longer leases it waits at most the drain timeout for the
+//! jobs in flight. Every job of a batch is
 //! always somewhere (see [`crate::dispatch::queue`]): queued, leased under a lease that
 //! expires unless renewed, done or failed, so a batch ends once its jobs are done.
 
-use crate::dispatch::{BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
-use crate::shutdown::StopSignal;
+use crate::dispatch::{BatchEvent, BatchJob, Dispatch, DispatchConfig, LOCAL_WORKER, Outcome};
 use coevo_common::evaluate::Job;
 pub use coevo_common::outcome::Evaluated;
 use coevo_common::outcome::{FailureKind, JobFailure, JobOutcome};
@@ -66,18 +67,17 @@ pub trait Evaluator {
 /// it, and so do remote workers when a gRPC service serves the same dispatch.
 pub struct QueueEvaluator {
     dispatch: Arc<Dispatch>,
-    stop: StopSignal,
     drain_timeout: Duration,
 }
 
 impl QueueEvaluator {
-    /// An evaluator over `dispatch` with `local_threads` threads running `eval`; `stop` asks
-    /// it to drain (no new jobs, at most `drain_timeout` for those in flight).
+    /// An evaluator over `dispatch` with `local_threads` threads running `eval`; a stop of
+    /// the dispatch ([`Dispatch::stop`]) makes it drain: no new jobs, at most
+    /// `drain_timeout` for those in flight.
     pub fn new(
         dispatch: Arc<Dispatch>,
         local_threads: usize,
         eval: EvalFn,
-        stop: StopSignal,
         drain_timeout: Duration,
     ) -> QueueEvaluator {
         for i in 0..local_threads {
@@ -92,7 +92,6 @@ impl QueueEvaluator {
         }
         QueueEvaluator {
             dispatch,
-            stop,
             drain_timeout,
         }
     }
@@ -104,7 +103,6 @@ impl QueueEvaluator {
             Dispatch::new(DispatchConfig::default(), 0, threads as u32),
             threads,
             science(threads),
-            StopSignal::new(),
             Duration::from_secs(60),
         )
     }
@@ -161,7 +159,7 @@ impl Evaluator for QueueEvaluator {
         jobs: &[BatchJob],
         on_results: &mut dyn FnMut(Vec<Outcome>) -> Result<(), E>,
     ) -> Result<BatchEnd, E> {
-        if self.stop.is_stopped() {
+        if !self.dispatch.lifecycle().leases() {
             // Stopped between batches: nothing of this one is handed out.
             return Ok(BatchEnd::Stopped {
                 drained: 0,
@@ -178,14 +176,17 @@ impl Evaluator for QueueEvaluator {
             while group.len() < MAX_GROUP
                 && let Ok(next) = results.try_recv()
             {
-                group.push(next);
+                if let BatchEvent::Outcome(next) = next {
+                    group.push(next);
+                }
             }
             *received += group.len();
             on_results(group).inspect_err(|_| self.dispatch.cancel())
         };
         while received < jobs.len() {
-            if drain_until.is_none() && self.stop.is_stopped() {
-                self.dispatch.stop_leasing();
+            // Read after the submit and after every event: a stop before the batch's channel
+            // existed is seen here, one after it arrives on the channel.
+            if drain_until.is_none() && !self.dispatch.lifecycle().leases() {
                 let running = self.dispatch.status().jobs.running;
                 tracing::warn!(
                     running,
@@ -203,8 +204,10 @@ impl Evaluator for QueueEvaluator {
                     // (nor answered `accepted`), so whatever arrived up to it is stored too,
                     // and nothing accepted is lost between the two.
                     self.dispatch.cancel();
-                    while let Ok(first) = results.try_recv() {
-                        deliver(first, &mut received)?;
+                    while let Ok(event) = results.try_recv() {
+                        if let BatchEvent::Outcome(first) = event {
+                            deliver(first, &mut received)?;
+                        }
                     }
                     if received == jobs.len() {
                         return Ok(BatchEnd::Complete);
@@ -215,9 +218,15 @@ impl Evaluator for QueueEvaluator {
                     });
                 }
             }
-            match results.recv_timeout(Duration::from_millis(200)) {
-                Ok(first) => deliver(first, &mut received)?,
-                Err(RecvTimeoutError::Timeout) => {}
+            let event = match drain_until {
+                None => results.recv().map_err(|_| RecvTimeoutError::Disconnected),
+                Some(until) => {
+                    results.recv_timeout(until.saturating_duration_since(Instant::now()))
+                }
+            };
+            match event {
+                Ok(BatchEvent::Outcome(first)) => deliver(first, &mut received)?,
+                Ok(BatchEvent::Changed) | Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => {
                     // Only a cancel drops the sender: the batch is not complete.
                     return Ok(BatchEnd::Stopped {

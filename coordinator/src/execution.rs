@@ -8,11 +8,10 @@
 use crate::dispatch::auth::{self, AuthError};
 use crate::dispatch::queue::PoisonRule;
 use crate::dispatch::service::{self, TlsIdentity};
-use crate::dispatch::{Dispatch, DispatchConfig};
+use crate::dispatch::{Dispatch, DispatchConfig, Lifecycle};
 use crate::driver::{self, DriveSummary};
 use crate::evaluator::{self, QueueEvaluator};
 use crate::progress::Progress;
-use crate::shutdown::StopSignal;
 use coevo_experiment::config::{ConfigError, ExperimentConfig, Preset};
 use coevo_store::writer_lock::WriterLock;
 use coevo_store::{JournalMode, Store, StoreError};
@@ -467,15 +466,14 @@ pub fn run(
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(1, |d| d.as_millis() as u64 & 0xFF_FFFF);
     let dispatch = Dispatch::new(config.dispatch.clone(), epoch, config.local_threads as u32);
-    let stop = StopSignal::new();
     {
-        let (stop, dispatch) = (stop.clone(), dispatch.clone());
+        let dispatch = dispatch.clone();
         runtime.spawn(async move {
             shutdown.await;
             tracing::warn!("stop requested: no new leases");
-            // At once, not when the driver next looks: nothing more is handed out.
-            dispatch.stop_leasing();
-            stop.stop();
+            // At once, not when the driver next looks: nothing more is handed out, the
+            // evaluator drains, a linger ends.
+            dispatch.stop();
         });
     }
     if let Some(listen) = config.metrics_listen {
@@ -504,7 +502,6 @@ pub fn run(
         dispatch.clone(),
         config.local_threads,
         eval,
-        stop.clone(),
         config.drain_timeout,
     );
     let Some(server) = &config.server else {
@@ -545,7 +542,7 @@ pub fn run(
     // with its reason instead of leaving it waiting for workers that cannot connect.
     let server_error = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
     let serving = {
-        let (dispatch, stop, server_error) = (dispatch.clone(), stop.clone(), server_error.clone());
+        let (dispatch, server_error) = (dispatch.clone(), server_error.clone());
         let (token, tls) = (server.token.clone(), server.tls.clone());
         let max_connections = server.max_connections;
         runtime.spawn(async move {
@@ -561,15 +558,22 @@ pub fn run(
                 stopped,
             )
             .await;
-            if !stop.is_stopped() {
+            // The server is stopped only once the dispatch is closed. Ending while it drains
+            // after a signal (or closes) is logged but not the run's error, as before the
+            // lifecycle: the stop's own summary and `--resume` line are what the user needs.
+            let lifecycle = dispatch.lifecycle();
+            if matches!(lifecycle, Lifecycle::Draining | Lifecycle::Closed { .. }) {
+                if let Err(e) = served {
+                    tracing::error!(error = %e, "the server failed while the coordinator stopped");
+                }
+            } else {
                 let why = match served {
                     Err(e) => e.to_string(),
                     Ok(()) => "it stopped".to_string(),
                 };
                 tracing::error!(error = %why, "the server failed: stopping the experiment");
                 *server_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
-                dispatch.stop_leasing();
-                stop.stop();
+                dispatch.stop();
             }
         })
     };
@@ -585,14 +589,15 @@ pub fn run(
         // workers that reach it meanwhile.)
         dispatch.complete_study();
         let linger = config.dispatch.linger.max(MIN_LINGER);
-        let (dispatch, stop) = (dispatch.clone(), stop.clone());
+        let dispatch = dispatch.clone();
         let quiet = config.quiet;
         runtime.block_on(async move {
             let start = tokio::time::Instant::now();
             let mut said = false;
             loop {
                 let waited = start.elapsed();
-                if waited >= linger || stop.is_stopped() {
+                // A stop while lingering closes the dispatch.
+                if waited >= linger || dispatch.lifecycle().is_closed() {
                     break;
                 }
                 if waited >= MIN_LINGER {
@@ -622,7 +627,7 @@ pub fn run(
             }
         });
     }
-    stop.stop();
+    dispatch.close();
     let _ = stop_server.send(());
     // A graceful stop waits for open long polls (2 s); past 5 s the server is dropped.
     if runtime

@@ -1,6 +1,8 @@
 //! How commands print JSON: indented objects, with arrays of numbers, strings and booleans
-//! kept on one line (cells, weight vectors), so output stays readable and diffable.
+//! kept on one line (cells, weight vectors), so output stays readable and diffable; and how
+//! the reports' text forms write a value their JSON holds.
 
+use serde::Serialize;
 use serde_json::Value;
 use std::fmt::Write;
 
@@ -9,6 +11,18 @@ pub fn pretty(value: &Value) -> String {
     let mut out = String::new();
     write_value(&mut out, value, 0);
     out
+}
+
+/// `value` as its JSON report prints it, compact (a non-finite number is `null`): how the
+/// text forms of the reports write a number, a vector or an object the JSON holds.
+pub fn json_text<T: Serialize + ?Sized>(value: &T) -> String {
+    serde_json::to_value(value).map_or_else(|_| "null".into(), |v| v.to_string())
+}
+
+/// `x` as the text forms read it from the JSON report: a non-finite number (`null` there) is
+/// NaN.
+pub fn finite_or_nan(x: f64) -> f64 {
+    if x.is_finite() { x } else { f64::NAN }
 }
 
 fn is_scalar(v: &Value) -> bool {

@@ -1,7 +1,8 @@
-//! # coevo-coordinator: the experiment coordinator and the `coevo` command line
+//! # coevo-coordinator: running experiments, and the commands on single robots
 //!
-//! The binary (`src/bin/coevo/`) only parses arguments, runs this library and prints what it
-//! returns; everything it runs lives here, with typed errors. Below it: `coevo-experiment` (what an experiment
+//! The `coevo` binary (the `coevo-cli` package, `coordinator/cli/`) only parses arguments,
+//! runs this library and prints the typed report it returns (`serde::Serialize` for `--json`,
+//! `Display` for text); everything it runs lives here, with typed errors. Below it: `coevo-experiment` (what an experiment
 //! is: configuration, presets, the pure EA), `coevo-store` (the database), `coevo-report`
 //! (reading results, which the single-robot commands also use), `coevo-threads` (a machine's
 //! evaluation threads), `coevo-proto` and the science, `coevo-common`.
@@ -15,9 +16,10 @@
 //!   evaluator, storing each result as it arrives.
 //! * [`evaluator`]: what runs a batch of jobs (the dispatch queue, served to this machine's
 //!   threads and to remote workers).
-//! * [`dispatch`]: the job queue with leases (where a lease expires), the worker registry,
+//! * [`dispatch`]: the job queue with leases (where a lease expires), its lifecycle (open,
+//!   draining, complete, closed: the one form a stop takes), the worker registry,
 //!   the token, the gRPC service.
-//! * [`shutdown`]: the stop signal and the SIGTERM/SIGINT future.
+//! * [`shutdown`]: the SIGTERM/SIGINT future (a stop is the dispatch's lifecycle).
 //! * [`progress`]: the progress bar or log lines.
 //! * [`telemetry`]: Prometheus metrics (`--metrics-listen`).
 //! * [`synthetic`]: synthetic results that cost microseconds, for tests of all the above.
@@ -34,8 +36,10 @@
 //!
 //! * [`json_output`]: how commands print JSON (pretty, with short arrays on one line).
 //!
-//! The command line (`src/bin/coevo/`: `args.rs` the clap definition of every command and
-//! flag, `main.rs` the glue) is the binary's alone: nothing here names a clap type.
+//! The command line (`coordinator/cli/`: `args.rs` the clap definition of every command and
+//! flag and the options each one's flags make, `experiment_command.rs` the glue of `run` and
+//! `study`, `main.rs` one library call per command and its printing) is the binary's alone: this crate depends on neither clap nor
+//! anyhow (`.ci/run` checks it).
 
 pub mod bench;
 pub mod bench_dispatch;

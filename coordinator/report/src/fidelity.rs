@@ -16,6 +16,11 @@
 //! rank correlation between stored and reference fitness, and the same figures for the chaos
 //! floor and the reference's own error. Ratios and counts "within 10%" mislead near zero
 //! fitness; they are not reported.
+//!
+//! The result is a typed [`FidelityReport`]: its `serde::Serialize` form is the JSON of
+//! `coevo fidelity --json` (`serde_json::to_value(&report)`), its `Display` form the table and
+//! summary `coevo fidelity` prints. Its parts ([`Reference`], [`RobotCheck`], [`Summary`])
+//! serialize on their own too; a figure with no robots (NaN) is written as `null`.
 
 use crate::stats::{median, quantile, spearman};
 use coevo_common::config::EvalConfig;
@@ -23,7 +28,8 @@ use coevo_common::scene::CollisionShapes;
 use coevo_common::simulate::{Probe, resimulate, resimulate_displaced};
 use coevo_experiment::ea::Individual;
 use coevo_store::{RunRecord, Store, StoreError};
-use serde_json::{Value, json};
+use serde::{Serialize, Serializer};
+use std::fmt;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -31,6 +37,20 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// engine's single-precision resolution at the robot's coordinates (about 4 nm at 0.05 m) and far
 /// below anything physical.
 pub const NUDGE_M: f64 = 1e-6;
+
+/// Serializes a float, or `null` when it is not finite (a figure with no robots is NaN).
+fn finite_or_null<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if x.is_finite() {
+        s.serialize_f64(*x)
+    } else {
+        s.serialize_none()
+    }
+}
+
+/// Serializes a value as its `Display` string.
+fn display<T: fmt::Display, S: Serializer>(x: &T, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(x)
+}
 
 /// Why a fidelity check failed.
 #[derive(Debug, thiserror::Error)]
@@ -92,7 +112,10 @@ impl Sample {
 
 /// The numerical settings of the reference: they replace the run's, and everything else (the
 /// model: servo, friction, armature, self-collision, the task) stays the run's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// Serializes as the `reference` and `finer` objects of `coevo fidelity --json`: its fields in
+/// order, [`Reference::collision`] as `collision_shapes` (`"full"` or `"plate"`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Reference {
     /// Physics rate (Hz; the control rate must divide it).
     pub physics_hz: u32,
@@ -101,6 +124,7 @@ pub struct Reference {
     /// PGS iterations per solver iteration.
     pub pgs_iterations: u32,
     /// Which boxes are colliders.
+    #[serde(rename = "collision_shapes", serialize_with = "display")]
     pub collision: CollisionShapes,
     /// Speculative contact distance (m).
     pub contact_prediction_m: f64,
@@ -149,18 +173,6 @@ impl Reference {
         }
     }
 
-    /// The setting as JSON.
-    pub fn json(&self) -> Value {
-        json!({
-            "physics_hz": self.physics_hz,
-            "solver_iterations": self.solver_iterations,
-            "pgs_iterations": self.pgs_iterations,
-            "collision_shapes": self.collision.to_string(),
-            "contact_prediction_m": self.contact_prediction_m,
-            "contact_recycling": self.contact_recycling,
-        })
-    }
-
     /// The setting in words.
     pub fn describe(&self) -> String {
         format!(
@@ -195,6 +207,9 @@ pub struct FidelityOptions {
 }
 
 /// One robot simulated again.
+///
+/// Serializes as an entry of the `robots` of `coevo fidelity --json`: its fields in order, with
+/// [`RobotCheck::difference`] as `difference` after `reference_nudged_fitness`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotCheck {
     /// Its run.
@@ -235,52 +250,84 @@ impl RobotCheck {
     pub fn difference(&self) -> f64 {
         self.reference_fitness - self.stored_fitness
     }
+}
 
-    /// The check as a JSON object (the `robots` entries of `coevo fidelity --json`).
-    pub fn json(&self) -> Value {
-        json!({
-            "run": self.run,
-            "id": self.id,
-            "generation": self.generation,
-            "stored_fitness": self.stored_fitness,
-            "replayed_fitness": self.replayed_fitness,
-            "nudged_fitness": self.nudged_fitness,
-            "reference_fitness": self.reference_fitness,
-            "finer_fitness": self.finer_fitness,
-            "reference_nudged_fitness": self.reference_nudged_fitness,
-            "difference": self.difference(),
-            "stored_displacement": self.stored_displacement,
-            "reference_displacement": self.reference_displacement,
-            "reference_invalid": self.reference_invalid,
-        })
+/// The JSON shape of a [`RobotCheck`]: its fields with the computed difference among them.
+#[derive(Serialize)]
+struct RobotCheckWire {
+    run: i64,
+    id: u64,
+    generation: u32,
+    stored_fitness: f64,
+    replayed_fitness: f64,
+    nudged_fitness: f64,
+    reference_fitness: f64,
+    finer_fitness: Option<f64>,
+    reference_nudged_fitness: Option<f64>,
+    difference: f64,
+    stored_displacement: f64,
+    reference_displacement: f64,
+    reference_invalid: bool,
+}
+
+impl Serialize for RobotCheck {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        RobotCheckWire {
+            run: self.run,
+            id: self.id,
+            generation: self.generation,
+            stored_fitness: self.stored_fitness,
+            replayed_fitness: self.replayed_fitness,
+            nudged_fitness: self.nudged_fitness,
+            reference_fitness: self.reference_fitness,
+            finer_fitness: self.finer_fitness,
+            reference_nudged_fitness: self.reference_nudged_fitness,
+            difference: self.difference(),
+            stored_displacement: self.stored_displacement,
+            reference_displacement: self.reference_displacement,
+            reference_invalid: self.reference_invalid,
+        }
+        .serialize(s)
     }
 }
 
 /// A sample's figures, all in fitness units (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// Serializes as the `summary` of `coevo fidelity --json`: its fields in order, a figure with
+/// no robots (NaN) as `null`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Summary {
     /// Robots checked.
     pub robots: usize,
     /// Median of |reference - stored|.
+    #[serde(serialize_with = "finite_or_null")]
     pub median_abs_difference: f64,
     /// 90th percentile of |reference - stored|.
+    #[serde(serialize_with = "finite_or_null")]
     pub p90_abs_difference: f64,
     /// Median of reference - stored (a bias of the setting, when far from 0).
+    #[serde(serialize_with = "finite_or_null")]
     pub median_difference: f64,
     /// Spearman's rank correlation between stored and reference fitness.
+    #[serde(serialize_with = "finite_or_null")]
     pub spearman: f64,
     /// Median of |nudged - stored|: the chaos floor.
+    #[serde(serialize_with = "finite_or_null")]
     pub chaos_floor_median: f64,
     /// 90th percentile of |nudged - stored|.
+    #[serde(serialize_with = "finite_or_null")]
     pub chaos_floor_p90: f64,
     /// Robots also simulated twice as finely as the reference.
     pub reference_error_robots: usize,
     /// Median of |finer - reference| over those: the reference's own error.
+    #[serde(serialize_with = "finite_or_null")]
     pub reference_error_median: f64,
     /// 90th percentile of |finer - reference|.
+    #[serde(serialize_with = "finite_or_null")]
     pub reference_error_p90: f64,
     /// Median of |reference nudged - reference| over the same robots: the chaos floor at the
     /// reference.
+    #[serde(serialize_with = "finite_or_null")]
     pub reference_chaos_median: f64,
     /// Robots whose stored fitness this build did not reproduce.
     pub unreproduced: usize,
@@ -323,25 +370,6 @@ impl Summary {
             reference_chaos_median: nan(median(&reference_chaos)),
             unreproduced: checks.iter().filter(|c| !c.reproduced()).count(),
         }
-    }
-
-    /// The figures as JSON (NaN as null).
-    pub fn json(&self) -> Value {
-        let f = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
-        json!({
-            "robots": self.robots,
-            "median_abs_difference": f(self.median_abs_difference),
-            "p90_abs_difference": f(self.p90_abs_difference),
-            "median_difference": f(self.median_difference),
-            "spearman": f(self.spearman),
-            "chaos_floor_median": f(self.chaos_floor_median),
-            "chaos_floor_p90": f(self.chaos_floor_p90),
-            "reference_error_robots": self.reference_error_robots,
-            "reference_error_median": f(self.reference_error_median),
-            "reference_error_p90": f(self.reference_error_p90),
-            "reference_chaos_median": f(self.reference_chaos_median),
-            "unreproduced": self.unreproduced,
-        })
     }
 
     /// The figures in one paragraph.
@@ -510,6 +538,11 @@ pub fn sample_of(
 }
 
 /// The result of `coevo fidelity`.
+///
+/// Serializes as the JSON of `coevo fidelity --json`: `reference`, `finer` (the setting twice
+/// as fine, [`Reference::finer`]), `sample` ([`Sample::label`]), `nudge_m` ([`NUDGE_M`]),
+/// `summary` and `robots`. Displays as the table of `coevo fidelity`: a row per robot, then
+/// the sample, the settings and the summary in words.
 #[derive(Debug, Clone)]
 pub struct FidelityReport {
     /// The reference.
@@ -522,23 +555,37 @@ pub struct FidelityReport {
     pub summary: Summary,
 }
 
-impl FidelityReport {
-    /// The report as JSON (`reference`, `finer`, `sample`, `nudge_m`, `summary`, `robots`).
-    pub fn json(&self) -> Value {
-        json!({
-            "reference": self.reference.json(),
-            "finer": self.reference.finer().json(),
-            "sample": self.sample.label(),
-            "nudge_m": NUDGE_M,
-            "summary": self.summary.json(),
-            "robots": self.robots.iter().map(RobotCheck::json).collect::<Vec<_>>(),
-        })
-    }
+/// The JSON shape of a [`FidelityReport`]: with the finer setting, the sample's label and the
+/// nudge spelled out.
+#[derive(Serialize)]
+struct FidelityReportWire<'a> {
+    reference: &'a Reference,
+    finer: Reference,
+    sample: String,
+    nudge_m: f64,
+    summary: &'a Summary,
+    robots: &'a [RobotCheck],
+}
 
-    /// The report as a table and a summary.
-    pub fn table(&self) -> String {
-        let mut out = format!(
-            "{:>4} {:>6} {:>4}  {:>9} {:>9} {:>9} {:>9} {:>9}  {:>7} {:>7}\n",
+impl Serialize for FidelityReport {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        FidelityReportWire {
+            reference: &self.reference,
+            finer: self.reference.finer(),
+            sample: self.sample.label(),
+            nudge_m: NUDGE_M,
+            summary: &self.summary,
+            robots: &self.robots,
+        }
+        .serialize(s)
+    }
+}
+
+impl fmt::Display for FidelityReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{:>4} {:>6} {:>4}  {:>9} {:>9} {:>9} {:>9} {:>9}  {:>7} {:>7}",
             "run",
             "id",
             "gen",
@@ -549,13 +596,14 @@ impl FidelityReport {
             "ref-stor",
             "disp",
             "ref disp"
-        );
+        )?;
         for r in &self.robots {
             let finer = r
                 .finer_fitness
-                .map_or_else(|| "-".to_string(), |f| format!("{f:.4}"));
-            out.push_str(&format!(
-                "{:>4} {:>6} {:>4}  {:>9.4} {:>9.4} {:>9.4} {:>9} {:>+9.4}  {:>7.3} {:>7.3}\n",
+                .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
+            writeln!(
+                f,
+                "{:>4} {:>6} {:>4}  {:>9.4} {:>9.4} {:>9.4} {:>9} {:>+9.4}  {:>7.3} {:>7.3}",
                 r.run,
                 r.id,
                 r.generation,
@@ -566,18 +614,19 @@ impl FidelityReport {
                 r.difference(),
                 r.stored_displacement,
                 r.reference_displacement,
-            ));
+            )?;
         }
-        out.push_str(&format!(
+        let finer = self.reference.finer();
+        writeln!(
+            f,
             "sample: {}; reference: {}; finer: {} Hz, {} solver iterations\n{}\nevery stored \
-             fitness reproduced bit for bit under the run's own physics\n",
+             fitness reproduced bit for bit under the run's own physics",
             self.sample.label(),
             self.reference.describe(),
-            self.reference.finer().physics_hz,
-            self.reference.finer().solver_iterations,
+            finer.physics_hz,
+            finer.solver_iterations,
             self.summary.describe()
-        ));
-        out
+        )
     }
 }
 
@@ -760,7 +809,144 @@ mod tests {
         // An empty sample has no figures, and says so in JSON as null.
         let empty = Summary::of(&[]);
         assert!(empty.median_abs_difference.is_nan());
-        assert_eq!(empty.json()["spearman"], Value::Null);
+        let json = serde_json::to_value(empty).unwrap();
+        assert_eq!(json["spearman"], serde_json::Value::Null);
+        assert_eq!(json["robots"], 0);
+    }
+
+    fn keys(v: &serde_json::Value) -> Vec<&str> {
+        v.as_object()
+            .expect("an object")
+            .keys()
+            .map(String::as_str)
+            .collect()
+    }
+
+    #[test]
+    fn the_report_serializes_in_the_json_order_and_displays_as_a_table() {
+        let robots = vec![
+            robot(0.5, 0.6, 0.5, Some(0.61)),
+            robot(0.4, 0.2, 0.41, None),
+        ];
+        let report = FidelityReport {
+            reference: Reference::default(),
+            sample: Sample::Top(3),
+            summary: Summary::of(&robots),
+            robots,
+        };
+        let json = serde_json::to_value(&report).unwrap();
+        assert_eq!(
+            keys(&json),
+            [
+                "reference",
+                "finer",
+                "sample",
+                "nudge_m",
+                "summary",
+                "robots"
+            ]
+        );
+        let setting = [
+            "physics_hz",
+            "solver_iterations",
+            "pgs_iterations",
+            "collision_shapes",
+            "contact_prediction_m",
+            "contact_recycling",
+        ];
+        assert_eq!(keys(&json["reference"]), setting);
+        assert_eq!(keys(&json["finer"]), setting);
+        assert_eq!(json["reference"]["collision_shapes"], "full");
+        assert_eq!(json["finer"]["physics_hz"], 960);
+        assert_eq!(json["sample"], "top 3");
+        assert_eq!(json["nudge_m"], NUDGE_M);
+        assert_eq!(
+            keys(&json["summary"]),
+            [
+                "robots",
+                "median_abs_difference",
+                "p90_abs_difference",
+                "median_difference",
+                "spearman",
+                "chaos_floor_median",
+                "chaos_floor_p90",
+                "reference_error_robots",
+                "reference_error_median",
+                "reference_error_p90",
+                "reference_chaos_median",
+                "unreproduced",
+            ]
+        );
+        // Each figure is written as its value, or as null when it is NaN.
+        for (k, v) in json["summary"].as_object().unwrap() {
+            let x = report_figure(&report.summary, k);
+            assert_eq!(v.is_null(), x.is_nan(), "{k}");
+            assert!(v.is_null() || v.as_f64() == Some(x), "{k}");
+        }
+        assert_eq!(
+            keys(&json["robots"][0]),
+            [
+                "run",
+                "id",
+                "generation",
+                "stored_fitness",
+                "replayed_fitness",
+                "nudged_fitness",
+                "reference_fitness",
+                "finer_fitness",
+                "reference_nudged_fitness",
+                "difference",
+                "stored_displacement",
+                "reference_displacement",
+                "reference_invalid",
+            ]
+        );
+        assert_eq!(json["robots"][0]["difference"], 0.6 - 0.5);
+        assert_eq!(json["robots"][0]["finer_fitness"], 0.61);
+        assert_eq!(json["robots"][1]["finer_fitness"], serde_json::Value::Null);
+        assert_eq!(json["robots"][1]["reference_invalid"], false);
+
+        let text = report.to_string();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 1 + 2 + 3, "{text}");
+        assert!(lines[0].starts_with(" run     id  gen"), "{text}");
+        assert!(
+            lines[1].contains("0.6100") && lines[1].contains("+0.1000"),
+            "{text}"
+        );
+        assert!(
+            lines[2].contains("        -") && lines[2].contains("-0.2000"),
+            "{text}"
+        );
+        assert!(
+            lines[3].starts_with("sample: top 3; reference: 480 Hz"),
+            "{text}"
+        );
+        assert!(
+            lines[3].ends_with("finer: 960 Hz, 16 solver iterations"),
+            "{text}"
+        );
+        assert_eq!(lines[4], report.summary.describe());
+        assert!(text.ends_with("under the run's own physics\n"), "{text}");
+    }
+
+    /// A summary's figure by its JSON name.
+    fn report_figure(s: &Summary, key: &str) -> f64 {
+        match key {
+            "robots" => s.robots as f64,
+            "median_abs_difference" => s.median_abs_difference,
+            "p90_abs_difference" => s.p90_abs_difference,
+            "median_difference" => s.median_difference,
+            "spearman" => s.spearman,
+            "chaos_floor_median" => s.chaos_floor_median,
+            "chaos_floor_p90" => s.chaos_floor_p90,
+            "reference_error_robots" => s.reference_error_robots as f64,
+            "reference_error_median" => s.reference_error_median,
+            "reference_error_p90" => s.reference_error_p90,
+            "reference_chaos_median" => s.reference_chaos_median,
+            "unreproduced" => s.unreproduced as f64,
+            other => panic!("no figure {other}"),
+        }
     }
 
     #[test]

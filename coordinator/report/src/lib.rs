@@ -5,6 +5,11 @@
 //! database, or (later) inside a service. The coordinator's `coevo` commands `report`,
 //! `fidelity`, `replay`, `export` and `status` are glue over it.
 //!
+//! The results of `fidelity`, `replay` and `status` are typed reports
+//! ([`fidelity::FidelityReport`], [`replay::ReplayReport`], [`status::StudyStatus`]): each
+//! implements `serde::Serialize`, whose form (`serde_json::to_value(&report)`) is the command's
+//! JSON, and `std::fmt::Display`, its text.
+//!
 //! ## Layout
 //!
 //! * [`report`]: `coevo report`: the study's analysis (docs/science.md section 8) as tables,

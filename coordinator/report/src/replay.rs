@@ -1,6 +1,9 @@
 //! `coevo replay`: re-simulates a stored individual with its learned brain, checks that the
 //! stored post-learning fitness is reproduced bit for bit, and writes its trajectory, MJCF,
 //! servo targets and 3-D replay page (`replay_page`).
+//!
+//! [`run`] gives a typed [`ReplayReport`]: its `serde::Serialize` form is the JSON `coevo
+//! replay` prints (`serde_json::to_value(&report)`; the command has no text form).
 
 use crate::replay_page::PageError;
 use coevo_common::evaluate::EvalError;
@@ -8,7 +11,8 @@ use coevo_common::genotype::brain::LayoutError;
 use coevo_common::mjcf::to_mjcf;
 use coevo_common::simulate::{Episode, Probe, Robot, resimulate, simulate};
 use coevo_store::{Store, StoreError};
-use serde_json::{Value, json};
+use serde::Serialize;
+use serde_json::json;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -72,8 +76,39 @@ pub struct ReplayOptions {
     pub html: Option<PathBuf>,
 }
 
+/// What a replay found: the individual, its stored and replayed fitness, where it ended.
+///
+/// Serializes as the JSON of `coevo replay`: its fields in order (`html_bytes` is `null`
+/// without a replay page).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayReport {
+    /// The run id.
+    pub run: i64,
+    /// The individual's id within the run.
+    pub individual: u64,
+    /// The generation it was born in.
+    pub generation: u32,
+    /// The stored post-learning fitness.
+    pub stored_fitness: f64,
+    /// The fitness of the replay with the learned brain.
+    pub replayed_fitness: f64,
+    /// The replay reproduced the stored fitness bit for bit (false only for an invalid or
+    /// failed individual, whose replay is not required to reproduce it; otherwise a difference
+    /// is [`ReplayError::Mismatch`]).
+    pub reproduced: bool,
+    /// The core's position at the episode's last sample (m; the origin when no episode was
+    /// simulated: a body without hinges, unless its trajectory or targets were asked for).
+    pub final_position: [f64; 3],
+    /// The core's displacement in the floor plane from the first sample to the last (m).
+    pub displacement: f64,
+    /// The hinges.
+    pub hinges: usize,
+    /// The size of the 3-D replay page written (bytes; None when none was asked for).
+    pub html_bytes: Option<usize>,
+}
+
 /// Replays an individual; returns the report.
-pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
+pub fn run(options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let store = Store::open_for_reading(&options.db)?;
     let record = store
         .runs()?
@@ -173,18 +208,18 @@ pub fn run(options: &ReplayOptions) -> Result<Value, ReplayError> {
             &title,
         )?);
     }
-    Ok(json!({
-        "run": options.run,
-        "individual": options.individual,
-        "generation": ind.generation,
-        "stored_fitness": stored,
-        "replayed_fitness": replayed,
-        "reproduced": replayed.to_bits() == stored.to_bits(),
-        "final_position": last,
-        "displacement": displacement,
-        "hinges": hinges,
-        "html_bytes": page_bytes,
-    }))
+    Ok(ReplayReport {
+        run: options.run,
+        individual: options.individual,
+        generation: ind.generation,
+        stored_fitness: stored,
+        replayed_fitness: replayed,
+        reproduced: replayed.to_bits() == stored.to_bits(),
+        final_position: last,
+        displacement,
+        hinges,
+        html_bytes: page_bytes,
+    })
 }
 
 /// Writes an episode's samples as CSV: t, x, y, z, yaw (`coevo replay --trajectory`, `coevo
@@ -200,4 +235,38 @@ pub fn write_trajectory(path: &Path, episode: &Episode) -> std::io::Result<()> {
         )?;
     }
     f.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(html_bytes: Option<usize>) -> ReplayReport {
+        ReplayReport {
+            run: 1,
+            individual: 42,
+            generation: 3,
+            stored_fitness: 0.125,
+            replayed_fitness: 0.125,
+            reproduced: true,
+            final_position: [0.5, -0.25, 0.0625],
+            displacement: 0.75,
+            hinges: 4,
+            html_bytes,
+        }
+    }
+
+    #[test]
+    fn the_report_serializes_in_the_json_order() {
+        assert_eq!(
+            serde_json::to_string(&report(None)).unwrap(),
+            "{\"run\":1,\"individual\":42,\"generation\":3,\"stored_fitness\":0.125,\
+             \"replayed_fitness\":0.125,\"reproduced\":true,\"final_position\":[0.5,-0.25,0.0625],\
+             \"displacement\":0.75,\"hinges\":4,\"html_bytes\":null}"
+        );
+        assert_eq!(
+            serde_json::to_value(report(Some(9))).unwrap()["html_bytes"],
+            9
+        );
+    }
 }

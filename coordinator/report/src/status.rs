@@ -3,9 +3,14 @@
 //! per run its generation, individuals, failures, simulations and CPU time, then the totals,
 //! the recent throughput and an ETA. The throughput is measured from when the last results
 //! were stored, so it is what the cluster delivers now, whatever its size.
+//!
+//! [`read`] gives a typed [`StudyStatus`]: its `serde::Serialize` form is the JSON of
+//! `coevo status --json` (`serde_json::to_value(&status)`), its `Display` form the table and
+//! summary line `coevo status` prints.
 
 use coevo_store::{Store, StoreError};
-use serde_json::{Value, json};
+use serde::{Serialize, Serializer};
+use std::fmt;
 
 /// How many of the latest stored individuals the throughput is measured over.
 const RATE_WINDOW: usize = 200;
@@ -14,7 +19,9 @@ const RATE_WINDOW: usize = 200;
 const IDLE_SECONDS: f64 = 600.0;
 
 /// One run's standing.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Serializes as an entry of the `runs` of `coevo status --json`: its fields in order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunStatus {
     /// The run's id.
     pub run: i64,
@@ -39,6 +46,12 @@ pub struct RunStatus {
 }
 
 /// The study's standing.
+///
+/// Serializes as the JSON of `coevo status --json`: `runs`, then the totals (`individuals`,
+/// `individuals_total`, `failed`, `simulations`, `cpu_seconds`), `complete`, `running`,
+/// `rate_per_second`, `seconds_since_last_result` ([`StudyStatus::since_last_seconds`]) and
+/// `eta_seconds` (`null` where unknown). Displays as the table of `coevo status`: a row per run,
+/// the totals and a line saying whether it is complete, running (with its ETA) or idle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StudyStatus {
     /// Each run.
@@ -81,43 +94,68 @@ impl StudyStatus {
         }
     }
 
-    /// The standing as JSON (`coevo status --json`).
-    pub fn to_json(&self) -> Value {
-        json!({
-            "runs": self.runs.iter().map(|r| json!({
-                "run": r.run,
-                "condition": r.condition,
-                "repetition": r.repetition,
-                "generations_done": r.generations_done,
-                "generations": r.generations,
-                "individuals": r.individuals,
-                "individuals_total": r.individuals_total,
-                "failed": r.failed,
-                "simulations": r.simulations,
-                "cpu_seconds": r.cpu_seconds,
-            })).collect::<Vec<_>>(),
-            "individuals": self.individuals(),
-            "individuals_total": self.individuals_total(),
-            "failed": self.runs.iter().map(|r| r.failed).sum::<u64>(),
-            "simulations": self.runs.iter().map(|r| r.simulations).sum::<u64>(),
-            "cpu_seconds": self.runs.iter().map(|r| r.cpu_seconds).sum::<f64>(),
-            "complete": self.complete(),
-            "running": self.running(),
-            "rate_per_second": self.rate_per_second,
-            "seconds_since_last_result": self.since_last_seconds,
-            "eta_seconds": self.eta_seconds(),
-        })
+    /// Failed individuals stored, of all runs.
+    pub fn failed(&self) -> u64 {
+        self.runs.iter().map(|r| r.failed).sum()
     }
 
-    /// The standing as a table and a summary line.
-    pub fn to_text(&self) -> String {
-        let mut out = format!(
-            "{:>4}  {:<28} {:>11} {:>13} {:>7} {:>12} {:>9}\n",
+    /// Simulations, of all runs.
+    pub fn simulations(&self) -> u64 {
+        self.runs.iter().map(|r| r.simulations).sum()
+    }
+
+    /// CPU seconds, of all runs.
+    pub fn cpu_seconds(&self) -> f64 {
+        self.runs.iter().map(|r| r.cpu_seconds).sum()
+    }
+}
+
+/// The JSON shape of a [`StudyStatus`]: the runs, then the totals and the derived figures.
+#[derive(Serialize)]
+struct StudyStatusWire<'a> {
+    runs: &'a [RunStatus],
+    individuals: u64,
+    individuals_total: u64,
+    failed: u64,
+    simulations: u64,
+    cpu_seconds: f64,
+    complete: bool,
+    running: bool,
+    rate_per_second: Option<f64>,
+    seconds_since_last_result: Option<f64>,
+    eta_seconds: Option<f64>,
+}
+
+impl Serialize for StudyStatus {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        StudyStatusWire {
+            runs: &self.runs,
+            individuals: self.individuals(),
+            individuals_total: self.individuals_total(),
+            failed: self.failed(),
+            simulations: self.simulations(),
+            cpu_seconds: self.cpu_seconds(),
+            complete: self.complete(),
+            running: self.running(),
+            rate_per_second: self.rate_per_second,
+            seconds_since_last_result: self.since_last_seconds,
+            eta_seconds: self.eta_seconds(),
+        }
+        .serialize(s)
+    }
+}
+
+impl fmt::Display for StudyStatus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{:>4}  {:<28} {:>11} {:>13} {:>7} {:>12} {:>9}",
             "run", "condition", "generation", "individuals", "failed", "simulations", "CPU h"
-        );
+        )?;
         for r in &self.runs {
-            out.push_str(&format!(
-                "{:>4}  {:<28} {:>11} {:>13} {:>7} {:>12} {:>9.2}\n",
+            writeln!(
+                f,
+                "{:>4}  {:<28} {:>11} {:>13} {:>7} {:>12} {:>9.2}",
                 r.run,
                 format!("{} #{}", r.condition, r.repetition),
                 format!("{}/{}", r.generations_done, r.generations),
@@ -125,17 +163,17 @@ impl StudyStatus {
                 r.failed,
                 r.simulations,
                 r.cpu_seconds / 3600.0
-            ));
+            )?;
         }
-        let cpu: f64 = self.runs.iter().map(|r| r.cpu_seconds).sum();
-        out.push_str(&format!(
-            "total: {}/{} individuals, {} failed, {} simulations, {:.2} CPU hours\n",
+        writeln!(
+            f,
+            "total: {}/{} individuals, {} failed, {} simulations, {:.2} CPU hours",
             self.individuals(),
             self.individuals_total(),
-            self.runs.iter().map(|r| r.failed).sum::<u64>(),
-            self.runs.iter().map(|r| r.simulations).sum::<u64>(),
-            cpu / 3600.0
-        ));
+            self.failed(),
+            self.simulations(),
+            self.cpu_seconds() / 3600.0
+        )?;
         let state = if self.complete() {
             "complete".to_string()
         } else if let (true, Some(rate), Some(eta)) =
@@ -155,9 +193,7 @@ impl StudyStatus {
                 None => "not started, or no timed result yet".to_string(),
             }
         };
-        out.push_str(&state);
-        out.push('\n');
-        out
+        writeln!(f, "{state}")
     }
 }
 
@@ -238,12 +274,69 @@ mod tests {
         };
         assert!(s.running() && !s.complete());
         assert_eq!(s.eta_seconds(), Some(1000.0));
-        let text = s.to_text();
+        let text = s.to_string();
         assert!(text.contains("10/30"), "{text}");
         assert!(text.contains("275/775"), "{text}");
         assert!(text.contains("ETA 16 min"), "{text}");
-        assert_eq!(s.to_json()["individuals"], 1050);
-        assert_eq!(s.to_json()["eta_seconds"], 1000.0);
+        let json = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["individuals"], 1050);
+        assert_eq!(json["eta_seconds"], 1000.0);
+    }
+
+    #[test]
+    fn the_status_serializes_in_the_json_order() {
+        let s = StudyStatus {
+            runs: vec![run(10, 275), run(30, 775)],
+            rate_per_second: None,
+            since_last_seconds: Some(3.0),
+        };
+        let json = serde_json::to_value(&s).unwrap();
+        let keys = |v: &serde_json::Value| -> Vec<String> {
+            v.as_object().unwrap().keys().cloned().collect()
+        };
+        assert_eq!(
+            keys(&json),
+            [
+                "runs",
+                "individuals",
+                "individuals_total",
+                "failed",
+                "simulations",
+                "cpu_seconds",
+                "complete",
+                "running",
+                "rate_per_second",
+                "seconds_since_last_result",
+                "eta_seconds",
+            ]
+        );
+        assert_eq!(
+            keys(&json["runs"][1]),
+            [
+                "run",
+                "condition",
+                "repetition",
+                "generations_done",
+                "generations",
+                "individuals",
+                "individuals_total",
+                "failed",
+                "simulations",
+                "cpu_seconds",
+            ]
+        );
+        assert_eq!(json["runs"][1]["generations_done"], 30);
+        assert_eq!(json["failed"], 2);
+        assert_eq!(json["simulations"], 1050 * 280);
+        assert_eq!(json["cpu_seconds"], 14400.0);
+        assert_eq!(json["rate_per_second"], serde_json::Value::Null);
+        assert_eq!(json["seconds_since_last_result"], 3.0);
+        assert_eq!(json["eta_seconds"], serde_json::Value::Null);
+        let text = s.to_string();
+        assert!(
+            text.contains("total: 1050/1550 individuals, 2 failed, 294000 simulations, 4.00 CPU"),
+            "{text}"
+        );
     }
 
     #[test]
@@ -256,7 +349,7 @@ mod tests {
         assert!(!idle.running());
         assert_eq!(idle.eta_seconds(), None);
         assert!(
-            idle.to_text()
+            idle.to_string()
                 .contains("not running (last result stored 2 h 00 min ago)")
         );
         let done = StudyStatus {
@@ -266,7 +359,7 @@ mod tests {
         };
         assert!(done.complete());
         assert_eq!(done.eta_seconds(), None);
-        assert!(done.to_text().ends_with("complete\n"));
+        assert!(done.to_string().ends_with("complete\n"));
     }
 
     #[test]

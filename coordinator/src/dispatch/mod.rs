@@ -7,10 +7,14 @@
 //! stall go back to the queue without counting. The reaper ([`Dispatch::reap`]) measures its own lag: after the
 //! coordinator itself was paused, every worker gets a grace period before anyone is reaped.
 //!
+//! Where the dispatch is in its life (open, draining after a stop, the study complete,
+//! closed) is one [`Lifecycle`] under the same lock: the only form "stop" takes.
+//!
 //! Critical sections are short and never await.
 
 pub mod auth;
 pub mod connection_limit;
+pub mod lifecycle;
 pub mod queue;
 pub mod registry;
 pub mod service;
@@ -18,6 +22,7 @@ pub mod service;
 use coevo_common::evaluate::Job;
 use coevo_common::outcome::{Evaluated, FailureKind, JobFailure, JobOutcome};
 use coevo_proto::convert;
+pub use lifecycle::Lifecycle;
 pub use queue::LOCAL_WORKER;
 use queue::{FailureOutcome, JobQueue, PoisonRule, QueueCounts, QueuedJob, ResultOutcome, WireJob};
 pub use queue::{JobId, Lease, WorkerId};
@@ -28,8 +33,21 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
-/// What a batch's receiver gets: the job's index in the batch and its outcome.
+/// A job's index in its batch and its outcome.
 pub type Outcome = (usize, JobOutcome);
+
+/// What a batch's receiver gets.
+// Nearly every event is an outcome: boxing it would allocate once per result for the sake of
+// the rare `Changed`.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum BatchEvent {
+    /// A job's outcome.
+    Outcome(Outcome),
+    /// The dispatch changed while it was not open (the stop itself, or a job in flight going
+    /// back to the queue while draining): look at it again. Never sent while it is open.
+    Changed,
+}
 
 /// Timing and failure settings (`[dispatch]` in the configuration, or flags).
 #[derive(Debug, Clone, PartialEq)]
@@ -221,12 +239,9 @@ pub struct DispatchStatus {
 struct Inner {
     queue: JobQueue,
     registry: WorkerRegistry,
-    results: Option<Sender<Outcome>>,
+    results: Option<Sender<BatchEvent>>,
     batches: u64,
-    stopping: bool,
-    closed: bool,
-    /// Every run of the study is done: workers are told so and exit.
-    complete: bool,
+    lifecycle: Lifecycle,
     mismatches: u64,
     stalls: u64,
 }
@@ -300,9 +315,7 @@ impl Dispatch {
                 registry,
                 results: None,
                 batches: 0,
-                stopping: false,
-                closed: false,
-                complete: false,
+                lifecycle: Lifecycle::Open,
                 mismatches: 0,
                 stalls: 0,
             }),
@@ -316,9 +329,26 @@ impl Dispatch {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
 
+    /// After a change: long polls and the local threads look again, and so does a draining
+    /// evaluator (jobs in flight may have gone back to the queue). Called without the lock.
     fn wake(&self) {
         self.notify.notify_waiters();
         self.local_wakeup.notify_all();
+        let g = self.lock();
+        if !g.lifecycle.leases()
+            && let Some(tx) = &g.results
+        {
+            let _ = tx.send(BatchEvent::Changed);
+        }
+    }
+
+    /// A transition of the lifecycle; everything waiting looks again.
+    fn transition(&self, next: fn(Lifecycle) -> Lifecycle) {
+        {
+            let mut g = self.lock();
+            g.lifecycle = next(g.lifecycle);
+        }
+        self.wake();
     }
 
     /// The settings.
@@ -331,8 +361,9 @@ impl Dispatch {
         &self.notify
     }
 
-    /// Queues a batch; outcomes arrive on the returned receiver, one per job.
-    pub fn submit(&self, jobs: &[BatchJob]) -> Receiver<Outcome> {
+    /// Queues a batch; outcomes arrive on the returned receiver, one per job (and, once the
+    /// dispatch is no longer open, [`BatchEvent::Changed`] at each change).
+    pub fn submit(&self, jobs: &[BatchJob]) -> Receiver<BatchEvent> {
         let (tx, rx) = channel();
         let queued = jobs
             .iter()
@@ -358,25 +389,32 @@ impl Dispatch {
         g.results = None;
     }
 
-    /// No new leases from now on (the coordinator drains); results are still taken.
-    pub fn stop_leasing(&self) {
-        self.lock().stopping = true;
-        self.wake();
+    /// A stop ([`Lifecycle::stop`]): no new leases from now on (the coordinator drains;
+    /// results are still taken), or, once the study is complete, no more lingering.
+    pub fn stop(&self) {
+        self.transition(Lifecycle::stop);
     }
 
-    /// The study is done: nothing will ever be leased again. Fetches and heartbeats say so
-    /// from now on (workers exit on it unless told to stay), and open long polls answer now.
+    /// The study is done ([`Lifecycle::complete`]): nothing will ever be leased again.
+    /// Fetches and heartbeats say so from now on (workers exit on it unless told to stay),
+    /// and open long polls answer now.
     pub fn complete_study(&self) {
-        let mut g = self.lock();
-        g.complete = true;
-        g.stopping = true;
-        drop(g);
-        self.wake();
+        self.transition(Lifecycle::complete);
+    }
+
+    /// Ends the coordinator's own threads ([`Lifecycle::close`]).
+    pub fn close(&self) {
+        self.transition(Lifecycle::close);
+    }
+
+    /// Where the dispatch is in its life.
+    pub fn lifecycle(&self) -> Lifecycle {
+        self.lock().lifecycle
     }
 
     /// Whether the study is done (see [`Dispatch::complete_study`]).
     pub fn study_complete(&self) -> bool {
-        self.lock().complete
+        self.lifecycle().study_complete()
     }
 
     /// The remote workers a finished study still waits for before its coordinator exits:
@@ -384,17 +422,6 @@ impl Dispatch {
     /// without a goodbye in the last 10 minutes, which may come back to hear the end.
     pub fn awaited_workers(&self) -> Vec<WorkerId> {
         self.lock().registry.awaited(Instant::now())
-    }
-
-    /// Whether leasing stopped.
-    pub fn stopping(&self) -> bool {
-        self.lock().stopping
-    }
-
-    /// Ends the coordinator's own threads.
-    pub fn close(&self) {
-        self.lock().closed = true;
-        self.wake();
     }
 
     /// Registers a worker (a process that registered before, named by `instance`, gets its
@@ -433,12 +460,12 @@ impl Dispatch {
     pub fn lease(&self, worker: &str, n: usize) -> Result<Vec<Lease>, DispatchError> {
         let now = Instant::now();
         let mut g = self.lock();
-        let stopping = g.stopping;
+        let leases = g.lifecycle.leases();
         let w = g
             .registry
             .touch(worker, now)
             .ok_or_else(|| DispatchError::UnknownWorker(worker.to_string()))?;
-        if w.draining || stopping {
+        if w.draining || !leases {
             return Ok(Vec::new());
         }
         // The coordinator's own threads hold their leases until they report.
@@ -472,10 +499,10 @@ impl Dispatch {
     pub fn lease_local(&self, wait: Duration) -> Option<Vec<Lease>> {
         let mut g = self.lock();
         loop {
-            if g.closed {
+            if g.lifecycle.is_closed() {
                 return None;
             }
-            if !g.stopping {
+            if g.lifecycle.leases() {
                 let now = Instant::now();
                 let Inner {
                     queue, registry, ..
@@ -616,7 +643,7 @@ impl Dispatch {
                     later.say(move || tracing::error!(job, failed_on = %a, error = %error, computed_by = %b, "nondeterminism or a broken worker: the job failed on one worker and succeeded on another (the result was kept)"));
                 }
                 if let Some(tx) = &g.results {
-                    let _ = tx.send((index, Ok(*evaluated)));
+                    let _ = tx.send(BatchEvent::Outcome((index, Ok(*evaluated))));
                 }
                 ReportAck::yes()
             }
@@ -702,7 +729,7 @@ impl Dispatch {
                 let error = failure.to_string();
                 later.say(move || tracing::error!(job, error = %error, "poison job: given up, stored as failed"));
                 if let Some(tx) = &g.results {
-                    let _ = tx.send((index, Err(failure)));
+                    let _ = tx.send(BatchEvent::Outcome((index, Err(failure))));
                 }
                 ReportAck::yes()
             }
@@ -761,7 +788,7 @@ impl Dispatch {
                     let error = failure.to_string();
                     later.say(move || tracing::error!(job, error = %error, "a job that every worker holding it lost: poison, stored as failed"));
                     if let Some(tx) = &g.results {
-                        let _ = tx.send((index, Err(failure)));
+                        let _ = tx.send(BatchEvent::Outcome((index, Err(failure))));
                     }
                 }
             }
@@ -778,7 +805,7 @@ impl Dispatch {
             let who = g.registry.describe(worker);
             if let FailureOutcome::Poisoned { index, failure } = outcome {
                 if let Some(tx) = &g.results {
-                    let _ = tx.send((*index, Err(failure.clone())));
+                    let _ = tx.send(BatchEvent::Outcome((*index, Err(failure.clone()))));
                 }
                 said.push((*job, who, Some(failure.to_string())));
             } else {

@@ -68,7 +68,9 @@ fn a_result_is_accepted_from_anyone_and_a_differing_copy_is_counted() {
     // A worker of a previous coordinator process (unknown id) delivers first: accepted.
     let ack = d.report_result("w0-9", l.id, eval(&l)).unwrap();
     assert!(ack.accepted);
-    let (index, outcome) = rx.try_recv().unwrap();
+    let Ok(BatchEvent::Outcome((index, outcome))) = rx.try_recv() else {
+        panic!("an outcome")
+    };
     assert_eq!(index, 0);
     assert!(outcome.is_ok());
     // The lease holder's identical copy: a duplicate.
@@ -147,7 +149,9 @@ fn a_job_failing_on_two_workers_is_poison_and_reaches_the_driver_as_failed() {
         None => panic!("b gets the job"),
     };
     d.report_failure(&b, l.id, l.attempt, f).unwrap();
-    let (_, outcome) = rx.try_recv().unwrap();
+    let Ok(BatchEvent::Outcome((_, outcome))) = rx.try_recv() else {
+        panic!("an outcome")
+    };
     let e = outcome.unwrap_err();
     assert_eq!(e.kind, FailureKind::Evaluation);
     assert!(
@@ -166,15 +170,64 @@ fn a_job_failing_on_two_workers_is_poison_and_reaches_the_driver_as_failed() {
 
 #[test]
 fn a_draining_coordinator_leases_nothing_but_takes_results() {
+    let d = Dispatch::new(quick(), 1, 1);
+    let rx = d.submit(&batch(3));
+    let a = d.register("alpha", 2, "alpha/1", false, V).unwrap();
+    let mut leased = d.lease(&a, 2).unwrap();
+    assert_eq!(leased.len(), 2);
+    d.stop();
+    assert_eq!(d.lifecycle(), Lifecycle::Draining);
+    assert!(d.lease(&a, 1).unwrap().is_empty());
+    let local = d.lease_local(Duration::ZERO);
+    assert!(
+        local.is_some_and(|l| l.is_empty()),
+        "nothing is leased while draining"
+    );
+    // The stop reached the batch's receiver (the evaluator starts its drain on it).
+    assert!(matches!(rx.try_recv(), Ok(BatchEvent::Changed)));
+    // Results are still taken while draining.
+    let l = leased.remove(0);
+    assert!(d.report_result(&a, l.id, eval(&l)).unwrap().accepted);
+    assert!(matches!(rx.try_recv(), Ok(BatchEvent::Outcome((_, Ok(_))))));
+    assert!(rx.try_recv().is_err());
+    // A job in flight going back to the queue (its worker leaves) wakes the evaluator too:
+    // nothing runs any more, its drain is over.
+    d.deregister(&a).unwrap();
+    assert!(matches!(rx.try_recv(), Ok(BatchEvent::Changed)));
+    assert_eq!(d.status().jobs.running, 0);
+    assert!(!d.study_complete());
+    // The study completing after a stop: complete, and closed (nobody lingers).
+    d.complete_study();
+    assert_eq!(d.lifecycle(), Lifecycle::Closed { complete: true });
+    assert!(d.study_complete());
+    assert!(
+        d.lease_local(Duration::ZERO).is_none(),
+        "the local threads end"
+    );
+}
+
+#[test]
+fn an_open_dispatch_sends_its_batch_only_outcomes() {
     let d = Dispatch::new(quick(), 1, 0);
-    let _rx = d.submit(&batch(2));
+    let rx = d.submit(&batch(2));
     let a = d.register("alpha", 1, "alpha/1", false, V).unwrap();
     let l = d.lease(&a, 1).unwrap().remove(0);
-    assert!(d.holds(&a, l.id, l.attempt));
-    d.stop_leasing();
-    assert!(d.lease(&a, 1).unwrap().is_empty());
-    // Results are still taken while draining.
-    assert!(d.report_result(&a, l.id, eval(&l)).unwrap().accepted);
+    d.deregister(&a).unwrap();
+    assert!(
+        rx.try_recv().is_err(),
+        "a requeue while open is not an event"
+    );
+    let b = d.register("beta", 1, "beta/1", false, V).unwrap();
+    let l2 = d.lease(&b, 1).unwrap().remove(0);
+    assert_eq!(l2.id, l.id);
+    d.report_result(&b, l2.id, eval(&l2)).unwrap();
+    assert!(matches!(rx.try_recv(), Ok(BatchEvent::Outcome((_, Ok(_))))));
+    // Complete, then a signal while lingering: closed, still complete.
+    d.complete_study();
+    assert_eq!(d.lifecycle(), Lifecycle::Complete);
+    assert!(d.lease(&b, 1).unwrap().is_empty());
+    d.stop();
+    assert_eq!(d.lifecycle(), Lifecycle::Closed { complete: true });
 }
 
 #[test]

@@ -25,7 +25,7 @@ fn fails_with(args: &[&str], needle: &str) {
 
 fn reference_bodies() -> Vec<Value> {
     let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../common/tests/data/morph_measures.json");
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../common/tests/data/morph_measures.json");
     let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     v["bodies"].as_array().unwrap().clone()
 }

@@ -1,4 +1,6 @@
-//! The command line: every command, flag and help text of `coevo`.
+//! The command line: every command, flag and help text of `coevo`, and each command's flags
+//! as the typed options its library call takes (`mod options`: a combination of flags clap
+//! cannot refuse is refused there, naming the flags).
 
 use clap::{Args, Parser, Subcommand};
 use coevo_common::develop::QueryMechanism;
@@ -51,130 +53,150 @@ pub enum Command {
     /// reference and, for some, twice as finely (the reference's own error); print each
     /// robot's fitnesses and, in fitness units, the median and 90th percentile of
     /// |reference - stored| and Spearman's rank correlation (docs/science.md section 11).
-    Fidelity {
-        /// The database.
-        #[arg(long)]
-        db: PathBuf,
-        /// One run (default: every run).
-        #[arg(long)]
-        run: Option<i64>,
-        /// Which robots: final (every robot, valid and with hinges, of each run's final
-        /// population: what selection ranks) or top (each run's --top best over all
-        /// generations).
-        #[arg(long, default_value = "final", value_parser = ["final", "top"])]
-        sample: String,
-        /// With --sample top: the best robots (valid, with hinges) of each run (default 10).
-        #[arg(long)]
-        top: Option<usize>,
-        /// Robots of the sample (evenly spread) also simulated at twice the reference's rate
-        /// and iterations, for the reference's own error (0: none; each costs 4 references).
-        #[arg(long, default_value_t = 10)]
-        reference_error_robots: usize,
-        /// Threads (default: every core; the result is the same for any number).
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
-        threads: Option<u64>,
-        /// The reference's numerical settings (the model, armature included, stays the run's).
-        #[command(flatten)]
-        reference: ReferenceArgs,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Fidelity(FidelityArgs),
     /// Re-simulate a stored individual with its learned brain, check that its fitness is
     /// reproduced bit for bit, and write its trajectory and MJCF model.
-    Replay {
-        /// The database.
-        #[arg(long)]
-        db: PathBuf,
-        /// The run (1 for a database made by `coevo run`).
-        #[arg(long, default_value_t = 1)]
-        run: i64,
-        /// The individual's id within the run.
-        #[arg(long)]
-        individual: u64,
-        /// Write the 5 Hz samples (t, x, y, z, yaw) to this CSV.
-        #[arg(long)]
-        trajectory: Option<PathBuf>,
-        /// Write the robot's MuJoCo model here.
-        #[arg(long)]
-        mjcf: Option<PathBuf>,
-        /// Write every hinge's servo target at every control step to this CSV (for
-        /// tools/mujoco_replay.py, which drives the --mjcf model in MuJoCo with them).
-        #[arg(long)]
-        targets: Option<PathBuf>,
-        /// Write a self-contained 3-D replay page here (three.js embedded, nothing loaded from
-        /// the network; OUT.html?t=SECONDS opens it paused at that time).
-        #[arg(long)]
-        html: Option<PathBuf>,
-    },
+    Replay(ReplayArgs),
     /// Write the study's report: report.html and report.md, every figure as SVG and PNG in
     /// figures/, every table as CSV in tables/ (efficacy, efficiency, learning delta,
     /// morphological intelligence, diversity, traits, PCA, best robots, settings, compute).
-    Report {
-        /// The study's database.
-        #[arg(long)]
-        db: PathBuf,
-        /// The directory to write (created if needed; files in it are overwritten).
-        #[arg(long)]
-        out: PathBuf,
-        /// An absolute efficiency threshold (m); default: 75% of the highest
-        /// final-generation best fitness among the conditions (averaged over runs).
-        #[arg(long)]
-        efficiency_threshold: Option<f64>,
-        /// How many best robots to draw per condition.
-        #[arg(long, default_value_t = 10)]
-        best: usize,
-        /// Which robots the Fidelity section checks: final (the final populations of the
-        /// first --fidelity-runs evolving-body runs of each condition), top (each condition's
-        /// --fidelity-top best) or none (leave the section out).
-        #[arg(long, default_value = "final", value_parser = ["final", "top", "none"])]
-        fidelity_sample: String,
-        /// With --fidelity-sample final: how many runs of each condition (0: every run; a
-        /// reference simulation costs about 100 of the study's).
-        #[arg(long, default_value_t = 1)]
-        fidelity_runs: usize,
-        /// With --fidelity-sample top: how many best robots per condition (default 5).
-        #[arg(long)]
-        fidelity_top: Option<usize>,
-        /// Checked robots (evenly spread) also simulated twice as finely as the reference.
-        #[arg(long, default_value_t = 10)]
-        fidelity_reference_error_robots: usize,
-        /// The Fidelity section's reference.
-        #[command(flatten)]
-        fidelity_reference: ReportReferenceArgs,
-    },
+    Report(ReportArgs),
     /// Measure the coordinator's capacity: jobs leased, received, decoded and stored per
     /// second with many fake workers that answer at once.
-    BenchDispatch {
-        /// Fake workers, each on its own connection, in another process.
-        #[arg(long, default_value_t = 1000)]
-        workers: usize,
-        /// Evaluation slots of each fake worker.
-        #[arg(long, default_value_t = 32)]
-        slots: u32,
-        /// Jobs in the batch (paper-size: 440 x 14 brains).
-        #[arg(long, default_value_t = 20000)]
-        jobs: usize,
-        /// How often the fake workers heartbeat, in ms.
-        #[arg(long, default_value_t = 500)]
-        heartbeat_interval_ms: u64,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    BenchDispatch(BenchDispatchArgs),
     /// The fake workers of bench-dispatch (started by it; not for users).
     #[command(hide = true)]
-    BenchDispatchWorkers {
-        /// The coordinator's URL.
-        #[arg(long)]
-        coordinator: String,
-        /// Fake workers.
-        #[arg(long)]
-        workers: usize,
-        /// Slots of each.
-        #[arg(long)]
-        slots: u32,
-    },
+    BenchDispatchWorkers(BenchDispatchWorkersArgs),
+}
+
+/// `coevo fidelity`
+#[derive(Debug, Args)]
+pub struct FidelityArgs {
+    /// The database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// One run (default: every run).
+    #[arg(long)]
+    pub run: Option<i64>,
+    /// Which robots: final (every robot, valid and with hinges, of each run's final
+    /// population: what selection ranks) or top (each run's --top best over all
+    /// generations).
+    #[arg(long, default_value = "final", value_parser = ["final", "top"])]
+    pub sample: String,
+    /// With --sample top: the best robots (valid, with hinges) of each run (default 10).
+    #[arg(long)]
+    pub top: Option<usize>,
+    /// Robots of the sample (evenly spread) also simulated at twice the reference's rate
+    /// and iterations, for the reference's own error (0: none; each costs 4 references).
+    #[arg(long, default_value_t = 10)]
+    pub reference_error_robots: usize,
+    /// Threads (default: every core; the result is the same for any number).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub threads: Option<u64>,
+    /// The reference's numerical settings (the model, armature included, stays the run's).
+    #[command(flatten)]
+    pub reference: ReferenceArgs,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `coevo replay`
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// The run (1 for a database made by `coevo run`).
+    #[arg(long, default_value_t = 1)]
+    pub run: i64,
+    /// The individual's id within the run.
+    #[arg(long)]
+    pub individual: u64,
+    /// Write the 5 Hz samples (t, x, y, z, yaw) to this CSV.
+    #[arg(long)]
+    pub trajectory: Option<PathBuf>,
+    /// Write the robot's MuJoCo model here.
+    #[arg(long)]
+    pub mjcf: Option<PathBuf>,
+    /// Write every hinge's servo target at every control step to this CSV (for
+    /// tools/mujoco_replay.py, which drives the --mjcf model in MuJoCo with them).
+    #[arg(long)]
+    pub targets: Option<PathBuf>,
+    /// Write a self-contained 3-D replay page here (three.js embedded, nothing loaded from
+    /// the network; OUT.html?t=SECONDS opens it paused at that time).
+    #[arg(long)]
+    pub html: Option<PathBuf>,
+}
+
+/// `coevo report`
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The study's database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// The directory to write (created if needed; files in it are overwritten).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// An absolute efficiency threshold (m); default: 75% of the highest
+    /// final-generation best fitness among the conditions (averaged over runs).
+    #[arg(long)]
+    pub efficiency_threshold: Option<f64>,
+    /// How many best robots to draw per condition.
+    #[arg(long, default_value_t = 10)]
+    pub best: usize,
+    /// Which robots the Fidelity section checks: final (the final populations of the
+    /// first --fidelity-runs evolving-body runs of each condition), top (each condition's
+    /// --fidelity-top best) or none (leave the section out).
+    #[arg(long, default_value = "final", value_parser = ["final", "top", "none"])]
+    pub fidelity_sample: String,
+    /// With --fidelity-sample final: how many runs of each condition (0: every run; a
+    /// reference simulation costs about 100 of the study's).
+    #[arg(long, default_value_t = 1)]
+    pub fidelity_runs: usize,
+    /// With --fidelity-sample top: how many best robots per condition (default 5).
+    #[arg(long)]
+    pub fidelity_top: Option<usize>,
+    /// Checked robots (evenly spread) also simulated twice as finely as the reference.
+    #[arg(long, default_value_t = 10)]
+    pub fidelity_reference_error_robots: usize,
+    /// The Fidelity section's reference.
+    #[command(flatten)]
+    pub fidelity_reference: ReportReferenceArgs,
+}
+
+/// `coevo bench-dispatch`
+#[derive(Debug, Args)]
+pub struct BenchDispatchArgs {
+    /// Fake workers, each on its own connection, in another process.
+    #[arg(long, default_value_t = 1000)]
+    pub workers: usize,
+    /// Evaluation slots of each fake worker.
+    #[arg(long, default_value_t = 32)]
+    pub slots: u32,
+    /// Jobs in the batch (paper-size: 440 x 14 brains).
+    #[arg(long, default_value_t = 20000)]
+    pub jobs: usize,
+    /// How often the fake workers heartbeat, in ms.
+    #[arg(long, default_value_t = 500)]
+    pub heartbeat_interval_ms: u64,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `coevo bench-dispatch-workers`
+#[derive(Debug, Args)]
+pub struct BenchDispatchWorkersArgs {
+    /// The coordinator's URL.
+    #[arg(long)]
+    pub coordinator: String,
+    /// Fake workers.
+    #[arg(long)]
+    pub workers: usize,
+    /// Slots of each.
+    #[arg(long)]
+    pub slots: u32,
 }
 
 /// Which configuration to start from, and what to override (not with --resume: a resumed
@@ -698,6 +720,133 @@ fn on_off(s: &str) -> Result<bool, String> {
     }
 }
 
+/// The library's options from the flags: each command's arguments as the typed options its
+/// library call takes (a combination clap cannot refuse is refused here, naming the flags).
+mod options {
+    use super::*;
+    use coevo_coordinator::bench_dispatch::BenchDispatchOptions;
+    use coevo_coordinator::dispatch::DispatchConfig;
+    use coevo_coordinator::evaluator::available_threads;
+    use coevo_coordinator::{bench, robot_eval};
+    use coevo_report::fidelity::{FidelityOptions, FidelityPlan, Sample};
+    use coevo_report::replay::ReplayOptions;
+    use coevo_report::report::analysis;
+
+    /// `--threads N` or every core.
+    fn threads(n: Option<u64>) -> usize {
+        n.map_or_else(available_threads, |n| n as usize)
+    }
+
+    impl EvalArgs {
+        /// What `coevo eval` runs.
+        pub fn options(&self) -> robot_eval::EvalOptions {
+            robot_eval::EvalOptions {
+                tree: self.tree.clone(),
+                brain: self.brain.clone(),
+                seed: self.seed,
+                learn: self.learn,
+                threads: threads(self.threads),
+                trajectory: self.trajectory.clone(),
+                html: self.html.clone(),
+                targets: self.targets.clone(),
+                config: self.physics.to_config(),
+            }
+        }
+    }
+
+    impl BenchArgs {
+        /// What `coevo bench` times.
+        pub fn options(&self) -> bench::BenchOptions {
+            bench::BenchOptions {
+                robots: self.robots.clone(),
+                runs: self.runs,
+                learning_job: !self.no_learning_job,
+                evolved: !self.no_evolved,
+                config: self.physics.to_config(),
+            }
+        }
+    }
+
+    impl FidelityArgs {
+        /// What `coevo fidelity` checks.
+        pub fn options(&self) -> Result<FidelityOptions, String> {
+            let sample = match (self.sample.as_str(), self.top) {
+                ("top", top) => Sample::Top(top.unwrap_or(10)),
+                (_, None) => Sample::Final,
+                (_, Some(_)) => {
+                    return Err(
+                        "--top applies to --sample top (the default sample is final)".into(),
+                    );
+                }
+            };
+            Ok(FidelityOptions {
+                db: self.db.clone(),
+                run: self.run,
+                sample,
+                reference: self.reference.to_reference(),
+                reference_error_robots: self.reference_error_robots,
+                threads: threads(self.threads),
+            })
+        }
+    }
+
+    impl ReportArgs {
+        /// What `coevo report` writes.
+        pub fn options(&self) -> Result<analysis::Options, String> {
+            let sample = match (self.fidelity_sample.as_str(), self.fidelity_top) {
+                ("top", top) => Some(Sample::Top(top.unwrap_or(5))),
+                (_, Some(_)) => {
+                    return Err("--fidelity-top applies to --fidelity-sample top (the default sample is final)".into());
+                }
+                ("none", None) => None,
+                _ => Some(Sample::Final),
+            };
+            Ok(analysis::Options {
+                efficiency_threshold: self.efficiency_threshold,
+                best: self.best,
+                fidelity: sample.map(|sample| FidelityPlan {
+                    sample,
+                    runs_per_condition: self.fidelity_runs,
+                    reference: self.fidelity_reference.to_reference(),
+                    reference_error_robots: self.fidelity_reference_error_robots,
+                }),
+            })
+        }
+    }
+
+    impl ReplayArgs {
+        /// What `coevo replay` re-simulates and writes.
+        pub fn options(&self) -> ReplayOptions {
+            ReplayOptions {
+                db: self.db.clone(),
+                run: self.run,
+                individual: self.individual,
+                trajectory: self.trajectory.clone(),
+                mjcf: self.mjcf.clone(),
+                targets: self.targets.clone(),
+                html: self.html.clone(),
+            }
+        }
+    }
+
+    impl BenchDispatchArgs {
+        /// What `coevo bench-dispatch` measures (the lease timeout derived from the
+        /// heartbeat as the coordinator's default does: [`DispatchConfig::with_heartbeat`]).
+        pub fn options(&self) -> Result<BenchDispatchOptions, String> {
+            let dispatch = DispatchConfig::with_heartbeat(std::time::Duration::from_millis(
+                self.heartbeat_interval_ms,
+            ));
+            dispatch.validate()?;
+            Ok(BenchDispatchOptions {
+                workers: self.workers,
+                slots: self.slots,
+                jobs: self.jobs,
+                dispatch,
+            })
+        }
+    }
+}
+
 /// Parses one of the science's named enums (`coevo_common::named_enum!`): the names are
 /// those of the configuration files, and an unknown one is an error listing them.
 fn named<T: std::str::FromStr<Err = String>>(s: &str) -> Result<T, String> {
@@ -727,14 +876,11 @@ mod tests {
     #[test]
     fn the_report_reference_flags_default_to_the_reference() {
         let cli = Cli::try_parse_from(["coevo", "report", "--db", "x", "--out", "y"]).unwrap();
-        let Command::Report {
-            fidelity_reference, ..
-        } = cli.command
-        else {
+        let Command::Report(args) = cli.command else {
             panic!("not report")
         };
         assert_eq!(
-            fidelity_reference.to_reference(),
+            args.fidelity_reference.to_reference(),
             coevo_report::fidelity::Reference::default()
         );
     }
@@ -743,12 +889,63 @@ mod tests {
     #[test]
     fn the_reference_flags_default_to_the_reference() {
         let cli = Cli::try_parse_from(["coevo", "fidelity", "--db", "x"]).unwrap();
-        let Command::Fidelity { reference, .. } = cli.command else {
+        let Command::Fidelity(args) = cli.command else {
             panic!("not fidelity")
         };
         assert_eq!(
-            reference.to_reference(),
+            args.reference.to_reference(),
             coevo_report::fidelity::Reference::default()
         );
+    }
+
+    fn command(args: &[&str]) -> Command {
+        Cli::try_parse_from(args).unwrap().command
+    }
+
+    /// The combinations clap cannot refuse are refused by the options, naming the flags.
+    #[test]
+    fn a_sample_size_without_its_sample_and_a_bad_heartbeat_are_refused_by_name() {
+        let Command::Fidelity(f) = command(&["coevo", "fidelity", "--db", "x", "--top", "3"])
+        else {
+            panic!("not fidelity")
+        };
+        assert!(
+            f.options()
+                .unwrap_err()
+                .contains("--top applies to --sample top")
+        );
+        let Command::Fidelity(f) = command(&[
+            "coevo", "fidelity", "--db", "x", "--sample", "top", "--top", "3",
+        ]) else {
+            panic!("not fidelity")
+        };
+        let sample = f.options().unwrap().sample;
+        assert!(matches!(sample, coevo_report::fidelity::Sample::Top(3)));
+        let report = ["coevo", "report", "--db", "x", "--out", "y"];
+        let Command::Report(r) = command(&[&report[..], &["--fidelity-top", "2"]].concat()) else {
+            panic!("not report")
+        };
+        let e = r.options().unwrap_err();
+        assert!(
+            e.contains("--fidelity-top applies to --fidelity-sample top"),
+            "{e}"
+        );
+        let Command::Report(r) = command(&[&report[..], &["--fidelity-sample", "none"]].concat())
+        else {
+            panic!("not report")
+        };
+        assert!(r.options().unwrap().fidelity.is_none());
+        let Command::BenchDispatch(b) =
+            command(&["coevo", "bench-dispatch", "--heartbeat-interval-ms", "10"])
+        else {
+            panic!("not bench-dispatch")
+        };
+        let e = b.options().unwrap_err();
+        assert!(e.contains("heartbeat_interval_ms = 10"), "{e}");
+        let Command::BenchDispatch(b) = command(&["coevo", "bench-dispatch"]) else {
+            panic!("not bench-dispatch")
+        };
+        let d = b.options().unwrap().dispatch;
+        assert_eq!(d.lease_timeout, std::time::Duration::from_secs(3));
     }
 }

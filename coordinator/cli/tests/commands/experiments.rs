@@ -223,7 +223,7 @@ fn a_smoke_study_completes_with_every_condition_and_its_control() {
     // hinge counts of every evaluated individual of the evolving runs (8 of 12 each), and
     // bodies with hinges from their final populations that the bench reads back.
     let out = Command::new("python3")
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/evolved_bodies.py"))
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/evolved_bodies.py"))
         .arg(&s)
         .output()
         .expect("python3");

@@ -6,11 +6,10 @@
 
 use coevo_common::rng::{below, from_u64, uniform};
 use coevo_coordinator::dispatch::queue::{PoisonRule, decode_wire};
-use coevo_coordinator::dispatch::{Dispatch, DispatchConfig, DispatchError, Lease};
+use coevo_coordinator::dispatch::{BatchJob, Dispatch, DispatchConfig, DispatchError, Lease};
 use coevo_coordinator::driver::{self, DriveSummary};
-use coevo_coordinator::evaluator::QueueEvaluator;
+use coevo_coordinator::evaluator::{BatchEnd, Evaluator, QueueEvaluator};
 use coevo_coordinator::progress::{Progress, ProgressMode};
-use coevo_coordinator::shutdown::StopSignal;
 use coevo_coordinator::synthetic::synthetic;
 use coevo_experiment::config::{ExperimentConfig, Preset};
 use coevo_report::export;
@@ -93,7 +92,6 @@ fn local_reference(dir: &std::path::Path) -> (String, driver::DriveSummary) {
         Dispatch::new(DispatchConfig::default(), 0, 2),
         2,
         synthetic(FAIL_EVERY),
-        StopSignal::new(),
         Duration::from_secs(5),
     );
     let summary = driver::drive(&store, &evaluator, &mut quiet(&store)).unwrap();
@@ -220,7 +218,6 @@ fn faulty_workers_and_a_stalled_coordinator_give_the_local_results() {
         dispatch.clone(),
         0,
         synthetic(FAIL_EVERY),
-        StopSignal::new(),
         Duration::from_secs(5),
     );
     let (summary, store, _) = drive_within(store, evaluator);
@@ -247,7 +244,6 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
     let dir = tempfile::tempdir().unwrap();
     let (reference, _) = local_reference(dir.path());
     let store = new_store(dir.path(), "stopped.sqlite");
-    let stop = StopSignal::new();
     let dispatch = Dispatch::new(DispatchConfig::default(), 0, 2);
     let evaluator = QueueEvaluator::new(
         dispatch.clone(),
@@ -260,11 +256,10 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
                 eval(job)
             })
         },
-        stop.clone(),
         Duration::from_secs(5),
     );
     let stopper = {
-        let stop = stop.clone();
+        let stop = dispatch.clone();
         let path = dir.path().join("stopped.sqlite");
         std::thread::spawn(move || {
             let reader = Store::open(&path).unwrap();
@@ -290,7 +285,6 @@ fn a_stop_mid_run_then_resume_gives_the_uninterrupted_results() {
         Dispatch::new(DispatchConfig::default(), 0, 1),
         1,
         synthetic(FAIL_EVERY),
-        StopSignal::new(),
         Duration::from_secs(5),
     );
     let (summary, store, _) = drive_within(store, evaluator);
@@ -428,7 +422,7 @@ fn the_execution_stops_when_its_shutdown_future_resolves_and_serves_while_it_run
 #[test]
 fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
     use coevo_coordinator::dispatch::BatchJob;
-    use coevo_coordinator::evaluator::{Evaluator, MAX_GROUP};
+    use coevo_coordinator::evaluator::MAX_GROUP;
     use coevo_experiment::ea::{self, Individual};
     let mut c = config();
     c.population = 700;
@@ -445,7 +439,6 @@ fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
         Dispatch::new(DispatchConfig::default(), 0, 2),
         2,
         synthetic(0),
-        StopSignal::new(),
         Duration::from_secs(10),
     );
     let mut seen = vec![0u32; batch.len()];
@@ -490,4 +483,58 @@ fn outcomes_come_in_groups_of_what_arrived_and_a_group_is_stored_whole() {
     assert!(store.individuals(run, &[a.id, b.id]).unwrap().is_empty());
     store.insert_individuals(&[(run, &a), (run, &b)]).unwrap();
     assert_eq!(store.individuals(run, &[a.id, b.id]).unwrap().len(), 2);
+}
+
+#[test]
+fn a_drain_waits_for_the_job_in_flight_and_ends_when_it_goes_back_to_the_queue() {
+    let d = Dispatch::new(fast(), 1, 0);
+    // No local threads, and a drain that would wait ten minutes: only an event ends it early.
+    let evaluator = QueueEvaluator::new(d.clone(), 0, synthetic(0), Duration::from_secs(600));
+    let a = d.register("alpha", 2, "alpha/1", false, V).unwrap();
+    let (ended, end) = std::sync::mpsc::channel();
+    let (delivered, groups) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let (candidates, _) = coevo_experiment::ea::initial(&config());
+        let jobs: Vec<BatchJob> = candidates
+            .iter()
+            .take(3)
+            .map(|c| BatchJob {
+                run: 1,
+                individual: c.id,
+                job: &c.job,
+            })
+            .collect();
+        let result = evaluator.evaluate(&jobs, &mut |group| {
+            delivered.send(group.len()).unwrap();
+            Ok::<(), ()>(())
+        });
+        let _ = ended.send(result);
+    });
+    let mut leased = loop {
+        let l = d.lease(&a, 2).unwrap();
+        if !l.is_empty() {
+            break l;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert_eq!(leased.len(), 2);
+    let l = leased.remove(0);
+    let evaluated = synthetic(0)(&decode_wire(&l.wire).unwrap()).unwrap();
+    assert!(d.report_result(&a, l.id, evaluated).unwrap().accepted);
+    assert_eq!(groups.recv_timeout(Duration::from_secs(30)), Ok(1));
+    d.stop();
+    // Draining: it waits for alpha's other job (the batch's third was never leased).
+    assert!(end.recv_timeout(Duration::from_millis(300)).is_err());
+    // alpha leaves without delivering it: nothing runs any more, the drain is over at once.
+    d.deregister(&a).unwrap();
+    let result = end
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the drain ended when nothing ran any more, not at its 600 s timeout");
+    assert_eq!(
+        result,
+        Ok(BatchEnd::Stopped {
+            drained: 0,
+            abandoned: 0
+        })
+    );
 }
