@@ -182,7 +182,43 @@ fn check(ok: bool, key: &str, value: impl std::fmt::Display, range: &str) -> Res
     if ok {
         Ok(())
     } else {
-        Err(format!("{key} = {value} is out of range: {range}"))
+        Err(format!(
+            "{key} = {value}: must be {}",
+            range_in_words(range)
+        ))
+    }
+}
+
+/// A range as written in the checks (`1..=100`, `>= 0`, `(0, 0.1]`, `[0, 1] kg m^2`) in
+/// words (`from 1 to 100`, `0 or more`, `more than 0 and at most 0.1`, `from 0 to 1 kg m^2`);
+/// anything else as it is.
+pub fn range_in_words(range: &str) -> String {
+    if let Some((a, b)) = range.split_once("..=") {
+        return format!("from {a} to {b}");
+    }
+    if let Some(x) = range.strip_prefix(">= ") {
+        return format!("{x} or more");
+    }
+    if let Some(x) = range.strip_prefix("> ") {
+        return format!("more than {x}");
+    }
+    let (interval, unit) = match range.find([']', ')']) {
+        Some(end) => (&range[..=end], range[end + 1..].trim()),
+        None => return range.to_string(),
+    };
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    let Some((low, high)) = interval[1..interval.len() - 1].split_once(", ") else {
+        return range.to_string();
+    };
+    match (interval.starts_with('['), interval.ends_with(']')) {
+        (true, true) => format!("from {low} to {high}{unit}"),
+        (false, true) => format!("more than {low} and at most {high}{unit}"),
+        (true, false) => format!("at least {low} and less than {high}{unit}"),
+        (false, false) => format!("more than {low} and less than {high}{unit}"),
     }
 }
 

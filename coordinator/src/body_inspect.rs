@@ -74,6 +74,23 @@ pub fn read_tree(path: &Path) -> Result<BodyTree, InspectError> {
     })
 }
 
+/// Reads a body tree file and refuses a body of more than `max_modules` modules, naming the
+/// limit: the measures (a relative size over 1, for one) and the task are defined for the
+/// bodies development can make.
+pub fn read_tree_within(path: &Path, max_modules: usize) -> Result<BodyTree, InspectError> {
+    let tree = read_tree(path)?;
+    let modules = tree.module_count();
+    if modules > max_modules {
+        return Err(InspectError::Invalid {
+            path: path.to_path_buf(),
+            message: format!(
+                "the body has {modules} modules, more than the limit of {max_modules} (max_modules)"
+            ),
+        });
+    }
+    Ok(tree)
+}
+
 /// Reads a body genotype file (a genotype, or an object with a `genome` key).
 pub fn read_genome(path: &Path) -> Result<BodyGenotype, InspectError> {
     let value = read_json(path)?;
@@ -147,7 +164,10 @@ pub struct DevelopedBody {
 
 /// `coevo body measures`.
 pub fn measures(path: &Path, max_modules: usize) -> Result<MeasuresReport, InspectError> {
-    Ok(MeasuresReport::of(&read_tree(path)?, max_modules))
+    Ok(MeasuresReport::of(
+        &read_tree_within(path, max_modules)?,
+        max_modules,
+    ))
 }
 
 /// `coevo body ted`.

@@ -12,7 +12,8 @@ use crate::dispatch::{Dispatch, DispatchConfig, Lifecycle};
 use crate::driver::{self, DriveSummary};
 use crate::evaluator::{self, QueueEvaluator};
 use crate::progress::Progress;
-use coevo_experiment::config::{ConfigError, ExperimentConfig, Preset};
+use coevo_experiment::config::{ConfigError, ConfigKeys, ExperimentConfig, Preset};
+use coevo_experiment::toml_error;
 use coevo_store::writer_lock::WriterLock;
 use coevo_store::{JournalMode, Store, StoreError};
 use coevo_threads::eval_fn::EvalFn;
@@ -142,16 +143,28 @@ pub struct DispatchFile {
 impl DispatchFile {
     /// Splits a `--config` file into its `[dispatch]` table and the rest (the experiment
     /// configuration's keys; None when there are none).
-    pub fn split(text: &str) -> Result<(DispatchFile, Option<toml::Table>), ExecutionError> {
+    pub fn split(text: &str) -> Result<(DispatchFile, Option<ConfigKeys>), ExecutionError> {
         let mut value: toml::Table = toml::from_str(text)
-            .map_err(|e| ConfigError::Parse(e.to_string().trim().to_string()))?;
+            .map_err(|e| ConfigError::Parse(toml_error::syntax(&e, text).to_string()))?;
         let dispatch = match value.remove("dispatch") {
             None => DispatchFile::default(),
             Some(v) => v.try_into().map_err(|e: toml::de::Error| {
-                ExecutionError::Setting(format!("[dispatch]: {}", e.to_string().trim()))
+                let mut problem = toml_error::value(&e, None);
+                problem.key = Some(match problem.key.take() {
+                    Some(k) => format!("dispatch.{k}"),
+                    None => "dispatch".to_string(),
+                });
+                problem.line = problem
+                    .key
+                    .as_deref()
+                    .and_then(|k| toml_error::line_of(text, k));
+                ExecutionError::Setting(problem.to_string())
             })?,
         };
-        let rest = (!value.is_empty()).then_some(value);
+        let rest = (!value.is_empty()).then(|| ConfigKeys {
+            table: value,
+            text: text.to_string(),
+        });
         Ok((dispatch, rest))
     }
 
@@ -250,7 +263,7 @@ impl TryFrom<&ExecutionFlags> for ExecutionConfig {
         let threads = a.threads.unwrap_or_else(evaluator::available_threads);
         if threads == 0 || threads > 4096 {
             return Err(ExecutionError::Setting(format!(
-                "--threads {threads} must be in 1..=4096"
+                "--threads {threads} must be from 1 to 4096"
             )));
         }
         let token = a.token_file.as_deref().map(auth::read_token).transpose()?;
@@ -297,7 +310,7 @@ impl TryFrom<&ExecutionFlags> for ExecutionConfig {
                     .unwrap_or(crate::dispatch::connection_limit::DEFAULT_MAX_CONNECTIONS);
                 if !(1..=1_000_000).contains(&max_connections) {
                     return Err(ExecutionError::Setting(format!(
-                        "max_connections = {max_connections} must be in 1..=1000000"
+                        "max_connections = {max_connections} must be from 1 to 1000000"
                     )));
                 }
                 Some(ServerConfig {
@@ -344,7 +357,7 @@ pub struct ExperimentSource {
     /// The preset.
     pub preset: Preset,
     /// The `--config` file's keys other than `[dispatch]` (None: none).
-    pub keys: Option<toml::Table>,
+    pub keys: Option<ConfigKeys>,
     /// The seed (None: the preset's or the file's).
     pub seed: Option<u64>,
 }
@@ -422,7 +435,7 @@ fn create_experiment(
     plan: impl FnOnce(ExperimentConfig) -> Result<Vec<(u32, ExperimentConfig)>, ConfigError>,
 ) -> Result<Store, ExecutionError> {
     let mut base = match &source.keys {
-        Some(keys) => ExperimentConfig::from_table(source.preset, keys.clone())?,
+        Some(keys) => ExperimentConfig::from_keys(source.preset, keys)?,
         None => source.preset.config(),
     };
     if let Some(seed) = source.seed {
@@ -860,11 +873,17 @@ mod tests {
         .unwrap();
         assert_eq!(d.lease_timeout_ms, Some(9000));
         assert_eq!(d.poison_workers, Some(3));
-        let rest = rest.unwrap();
+        let rest = rest.unwrap().table;
         assert_eq!(rest.len(), 1);
         assert_eq!(rest["population"].as_integer(), Some(8));
+        // An unknown key of [dispatch]: its line, its path and the key meant.
         let e = DispatchFile::split("[dispatch]\nlease_timeout = 3\n").unwrap_err();
-        assert!(e.to_string().contains("lease_timeout"), "{e}");
+        assert!(
+            e.to_string().starts_with(
+                "line 2: `dispatch.lease_timeout`: unknown key; did you mean `lease_timeout_ms`?"
+            ),
+            "{e}"
+        );
         let (_, rest) = DispatchFile::split("[dispatch]\ndrain_timeout_secs = 5\n").unwrap();
         assert!(rest.is_none());
         // Flags win over the file.

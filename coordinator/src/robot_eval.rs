@@ -1,7 +1,7 @@
 //! `coevo eval`: simulate one robot on the task (or run its whole learning job) and report its
 //! fitness, where it ended, the physical sanity figures and what it cost.
 
-use crate::body_inspect::{InspectError, read_tree};
+use crate::body_inspect::{InspectError, read_tree_within};
 use crate::json_output::{finite_or_nan, json_text};
 use crate::robots::random_brain;
 use coevo_common::body::BodyTree;
@@ -325,7 +325,7 @@ fn run_open_loop(
 
 /// Runs `coevo eval`; returns its report.
 pub fn run(options: &EvalOptions) -> Result<EvalReport, EvalCommandError> {
-    let tree: BodyTree = read_tree(&options.tree)?;
+    let tree: BodyTree = read_tree_within(&options.tree, options.config.develop.max_modules)?;
     let brain = match &options.brain {
         Some(p) => read_brain(p)?,
         None => random_brain(options.seed),

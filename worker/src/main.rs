@@ -71,6 +71,19 @@ struct Args {
     liveness: bool,
 }
 
+/// The error and its causes on one line, each said once: a cause whose text the line already
+/// holds (an error that shows its source in its own message) is left out, and a cause that
+/// holds the whole line (a context that only named the file the cause names) replaces it.
+fn said_once(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .fold(String::new(), |line, cause| match () {
+            _ if line.contains(&cause) => line,
+            _ if cause.contains(&line) => cause,
+            _ => format!("{line}: {cause}"),
+        })
+}
+
 fn main() {
     let args = Args::parse();
     let logs = tracing_subscriber::fmt()
@@ -90,9 +103,9 @@ fn main() {
     let exit_code_on_gone = i32::from(args.exit_code_on_gone);
     if let Err(e) = main_inner(args) {
         if json {
-            tracing::error!("{e:#}");
+            tracing::error!("{}", said_once(&e));
         } else {
-            eprintln!("coevo-worker: error: {e:#}");
+            eprintln!("coevo-worker: error: {}", said_once(&e));
         }
         let code = match e.downcast_ref::<WorkerError>() {
             Some(WorkerError::Unauthenticated(_)) => 3,

@@ -86,7 +86,7 @@ fn check_module(m: &Module, path: &str, is_root: bool) -> Result<(), TreeError> 
         return Err(err("a core can only be the root".into()));
     }
     if m.rotation > 3 {
-        return Err(err(format!("rotation {} is not in 0..=3", m.rotation)));
+        return Err(err(format!("rotation {} is not 0, 1, 2 or 3", m.rotation)));
     }
     if is_root && m.rotation != 0 {
         // The core defines the robot's frame (forward +x, up +z); it has no attachment axis.
@@ -147,9 +147,7 @@ fn module_from_json(value: &Value, path: &str) -> Result<Module, TreeError> {
         Some(v) => match v.as_u64() {
             Some(k) if k <= 3 => k as u8,
             _ => {
-                return Err(err(format!(
-                    "rotation must be an integer in 0..=3, found {v}"
-                )));
+                return Err(err(format!("rotation must be 0, 1, 2 or 3, found {v}")));
             }
         },
     };

@@ -65,13 +65,13 @@ impl DevelopConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=1000).contains(&self.max_modules) {
             return Err(format!(
-                "max_modules = {} must be in 1..=1000",
+                "max_modules = {} must be from 1 to 1000",
                 self.max_modules
             ));
         }
         if self.random_queries > 100_000 {
             return Err(format!(
-                "random_queries = {} must be in 0..=100000",
+                "random_queries = {} must be from 0 to 100000",
                 self.random_queries
             ));
         }

@@ -184,7 +184,7 @@ impl CppnMutationConfig {
         }
         if !(0.0..=1.0).contains(&self.weight_replace_rate) {
             return Err(format!(
-                "weight_replace_rate = {} must be in [0, 1]",
+                "weight_replace_rate = {} must be from 0 to 1",
                 self.weight_replace_rate
             ));
         }

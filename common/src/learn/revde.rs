@@ -47,15 +47,15 @@ impl RevDeConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=10_000).contains(&self.population) {
             return Err(format!(
-                "revde population = {} must be in 1..=10000",
+                "revde population = {} must be from 1 to 10000",
                 self.population
             ));
         }
         if !(self.f.is_finite() && self.f >= 0.0 && self.f <= 2.0) {
-            return Err(format!("revde f = {} must be in [0, 2]", self.f));
+            return Err(format!("revde f = {} must be from 0 to 2", self.f));
         }
         if !(0.0..=1.0).contains(&self.cr) {
-            return Err(format!("revde cr = {} must be in [0, 1]", self.cr));
+            return Err(format!("revde cr = {} must be from 0 to 1", self.cr));
         }
         if !(self.init_sigma.is_finite() && self.init_sigma >= 0.0) {
             return Err(format!(
@@ -65,7 +65,7 @@ impl RevDeConfig {
         }
         if self.iterations > 100_000 {
             return Err(format!(
-                "revde iterations = {} must be in 0..=100000",
+                "revde iterations = {} must be from 0 to 100000",
                 self.iterations
             ));
         }

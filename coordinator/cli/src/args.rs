@@ -385,7 +385,7 @@ pub struct StudyArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
     /// Repetitions of each condition.
-    #[arg(long, default_value_t = 10, conflicts_with = "resume")]
+    #[arg(long, default_value_t = 10, conflicts_with = "resume", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub runs: u32,
     /// The SQLite database to write (or, with --resume, to continue).
     #[arg(long, default_value = "coevo-study.sqlite")]

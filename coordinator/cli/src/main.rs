@@ -140,6 +140,19 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// The error and its causes on one line, each said once: a cause whose text the line already
+/// holds (an error that shows its source in its own message) is left out, and a cause that
+/// holds the whole line (a context that only named the file the cause names) replaces it.
+fn said_once(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .fold(String::new(), |line, cause| match () {
+            _ if line.contains(&cause) => line,
+            _ if cause.contains(&line) => cause,
+            _ => format!("{line}: {cause}"),
+        })
+}
+
 /// `--log-format json`: every line on stderr is a JSON log event.
 static JSON_LOGS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
@@ -175,9 +188,9 @@ fn main() {
     if let Err(e) = run(cli) {
         // One line: the error and its causes.
         if json_logs() {
-            tracing::error!("{e:#}");
+            tracing::error!("{}", said_once(&e));
         } else {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", said_once(&e));
         }
         std::process::exit(1);
     }

@@ -3,6 +3,7 @@
 //! name keep the preset's value); an unknown key or a value out of range is an error naming the
 //! key.
 
+use crate::toml_error;
 use coevo_common::config::{ControlConfig, EvalConfig, PhysicsConfig, TaskConfig};
 use coevo_common::develop::{DevelopConfig, QueryMechanism};
 use coevo_common::evolve::{BodyMode, Survivors, System, VariationConfig};
@@ -109,6 +110,16 @@ impl Preset {
     }
 }
 
+/// The experiment keys of a `--config` file: the parsed table and the text it came from
+/// (where an error finds its line).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigKeys {
+    /// The keys.
+    pub table: toml::Table,
+    /// The file's text.
+    pub text: String,
+}
+
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -139,20 +150,40 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 impl ExperimentConfig {
     /// `text` (TOML) laid over `preset`, validated.
     pub fn from_toml(preset: Preset, text: &str) -> Result<ExperimentConfig, ConfigError> {
-        let over: toml::Table =
-            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        ExperimentConfig::from_table(preset, over)
+        let table: toml::Table = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse(toml_error::syntax(&e, text).to_string()))?;
+        ExperimentConfig::from_keys(
+            preset,
+            &ConfigKeys {
+                table,
+                text: text.to_string(),
+            },
+        )
+    }
+
+    /// The keys of a file laid over `preset`, validated; an error names the key and its
+    /// line.
+    pub fn from_keys(preset: Preset, keys: &ConfigKeys) -> Result<ExperimentConfig, ConfigError> {
+        ExperimentConfig::laid_over(preset, keys.table.clone(), Some(&keys.text))
     }
 
     /// The keys of `over` (a parsed TOML table) laid over `preset`, validated.
     pub fn from_table(preset: Preset, over: toml::Table) -> Result<ExperimentConfig, ConfigError> {
+        ExperimentConfig::laid_over(preset, over, None)
+    }
+
+    fn laid_over(
+        preset: Preset,
+        over: toml::Table,
+        text: Option<&str>,
+    ) -> Result<ExperimentConfig, ConfigError> {
         let over = toml::Value::Table(over);
         let mut base = toml::Value::try_from(preset.config())
             .map_err(|e| ConfigError::Parse(e.to_string()))?;
         merge(&mut base, over);
-        let config: ExperimentConfig = base
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Parse(e.to_string().trim().to_string()))?;
+        let config: ExperimentConfig = base.try_into().map_err(|e: toml::de::Error| {
+            ConfigError::Parse(toml_error::value(&e, text).to_string())
+        })?;
         config.validate()?;
         Ok(config)
     }
@@ -184,29 +215,26 @@ impl ExperimentConfig {
         };
         range(
             (2..=100_000).contains(&self.population),
-            format!(
-                "population = {} is out of range: 2..=100000",
-                self.population
-            ),
+            format!("population = {}: must be from 2 to 100000", self.population),
         )?;
         range(
             (1..=self.population).contains(&self.offspring),
             format!(
-                "offspring = {} is out of range: 1..=population ({})",
+                "offspring = {}: must be from 1 to population ({})",
                 self.offspring, self.population
             ),
         )?;
         range(
             (1..=100_000).contains(&self.generations),
             format!(
-                "generations = {} is out of range: 1..=100000",
+                "generations = {}: must be from 1 to 100000",
                 self.generations
             ),
         )?;
         range(
             (1..=self.population).contains(&self.tournament_size),
             format!(
-                "tournament_size = {} is out of range: 1..=population ({})",
+                "tournament_size = {}: must be from 1 to population ({})",
                 self.tournament_size, self.population
             ),
         )?;
@@ -217,11 +245,11 @@ impl ExperimentConfig {
         let b = &self.variation.brain;
         range(
             (0.0..=1.0).contains(&b.rate),
-            format!("variation.brain.rate = {} is out of range: [0, 1]", b.rate),
+            format!("variation.brain.rate = {}: must be from 0 to 1", b.rate),
         )?;
         range(
             b.sigma.is_finite() && b.sigma >= 0.0,
-            format!("variation.brain.sigma = {} is out of range: >= 0", b.sigma),
+            format!("variation.brain.sigma = {}: must be 0 or more", b.sigma),
         )?;
         self.eval().validate().map_err(ConfigError::Range)
     }

@@ -10,12 +10,15 @@
 //!
 //! * [`config`]: [`config::ExperimentConfig`], every key of docs/science.md in TOML, the presets
 //!   `paper`, `quick` and `smoke`, validation naming the key;
+//! * [`toml_error`]: a TOML file's error said for a person: line, key, the problem in words,
+//!   "did you mean".
 //! * [`ea`]: the evolutionary algorithm's state and steps (docs/science.md section 7):
 //!   candidates, evaluated individuals, the next population;
 //! * this file: [`study_plan`], the runs of the paper's design.
 
 pub mod config;
 pub mod ea;
+pub mod toml_error;
 
 use coevo_common::develop::QueryMechanism;
 use coevo_common::evolve::{BodyMode, System};

@@ -58,7 +58,17 @@ pub enum FidelityError {
     /// The database refused.
     #[error(transparent)]
     Store(#[from] StoreError),
-    /// No such run.
+    /// The sample holds no robot to check (a median over none would be NaN).
+    #[error(
+        "nothing to check: no valid robot with hinges in the sample ({sample}) of {runs} run(s); a median over no robot is not a fidelity"
+    )]
+    Empty {
+        /// The sample asked for.
+        sample: String,
+        /// The runs read.
+        runs: usize,
+    },
+    /// The run asked for is not in the database.
     #[error("the database has no run {0}")]
     NoRun(i64),
     /// The reference setting is not a valid configuration.
@@ -662,6 +672,12 @@ pub fn run(options: &FidelityOptions) -> Result<FidelityReport, FidelityError> {
                 finer: finer.clone(),
             });
         }
+    }
+    if work.is_empty() {
+        return Err(FidelityError::Empty {
+            sample: options.sample.label(),
+            runs: runs.len(),
+        });
     }
     let chosen = spread(work.len(), options.reference_error_robots);
     for (w, chosen) in work.iter_mut().zip(chosen) {

@@ -104,7 +104,7 @@ impl DispatchConfig {
         let lt = self.lease_timeout.as_millis();
         if !(50..=60_000).contains(&hb) {
             return Err(format!(
-                "heartbeat_interval_ms = {hb} must be in 50..=60000"
+                "heartbeat_interval_ms = {hb} must be from 50 to 60000"
             ));
         }
         if lt < 3 * hb || lt > 3_600_000 {
@@ -115,7 +115,7 @@ impl DispatchConfig {
         }
         if !(1..=100).contains(&self.poison.workers) {
             return Err(format!(
-                "poison_workers = {} must be in 1..=100",
+                "poison_workers = {} must be from 1 to 100",
                 self.poison.workers
             ));
         }
@@ -123,7 +123,7 @@ impl DispatchConfig {
             && !(1..=30 * 86_400).contains(&t.as_secs())
         {
             return Err(format!(
-                "job_timeout_secs = {} must be in 1..=2592000",
+                "job_timeout_secs = {} must be from 1 to 2592000",
                 t.as_secs()
             ));
         }
@@ -135,7 +135,7 @@ impl DispatchConfig {
         }
         if !(1..=100).contains(&self.poison.crashes) {
             return Err(format!(
-                "poison_crashes = {} must be in 1..=100",
+                "poison_crashes = {} must be from 1 to 100",
                 self.poison.crashes
             ));
         }
@@ -147,7 +147,7 @@ impl DispatchConfig {
         }
         if !(1..=1000).contains(&self.poison.failures) {
             return Err(format!(
-                "poison_failures = {} must be in 1..=1000",
+                "poison_failures = {} must be from 1 to 1000",
                 self.poison.failures
             ));
         }

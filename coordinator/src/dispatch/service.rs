@@ -74,7 +74,7 @@ impl CoordinatorService {
         let r = req.into_inner();
         if r.slots == 0 || r.slots > MAX_SLOTS {
             return Err(Status::invalid_argument(format!(
-                "slots = {} must be in 1..={MAX_SLOTS}",
+                "slots = {} must be from 1 to {MAX_SLOTS}",
                 r.slots
             )));
         }
@@ -106,7 +106,7 @@ impl CoordinatorService {
         check_worker_id(&r.worker_id)?;
         if r.free_slots == 0 || r.free_slots > MAX_SLOTS {
             return Err(Status::invalid_argument(format!(
-                "free_slots = {} must be in 1..={MAX_SLOTS}",
+                "free_slots = {} must be from 1 to {MAX_SLOTS}",
                 r.free_slots
             )));
         }

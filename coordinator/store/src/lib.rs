@@ -40,6 +40,16 @@ use coevo_common::SCIENCE_VERSION;
 use rusqlite::{Connection, OptionalExtension, params};
 use std::path::{Path, PathBuf};
 
+/// What is missing of `path`: the file, or already its directory.
+fn missing(path: &Path) -> String {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() && !dir.exists() => {
+            format!("no such file (there is no directory {})", dir.display())
+        }
+        _ => "no such file".to_string(),
+    }
+}
+
 /// Why the database refused an operation.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -50,6 +60,12 @@ pub enum StoreError {
         path: PathBuf,
         /// The error.
         source: rusqlite::Error,
+    },
+    /// There is no such file (or not even its directory).
+    #[error("database {}: {}", path.display(), missing(path))]
+    Missing {
+        /// The file.
+        path: PathBuf,
     },
     /// The file is not a coevo database.
     #[error("{} is not a coevo database (refusing to touch it)", path.display())]
@@ -292,8 +308,12 @@ impl Store {
     /// written: a database meant for NFS never runs in WAL mode).
     pub fn create_with(path: &Path, journal: JournalMode) -> Result<Store, StoreError> {
         if path.exists() && std::fs::metadata(path).map(|m| m.len() > 0).unwrap_or(true) {
-            return Err(StoreError::Exists {
-                path: path.to_path_buf(),
+            // Another file is not "an experiment": it is said as what it is.
+            return Err(match Store::open_read_only(path) {
+                Err(foreign @ StoreError::Foreign { .. }) => foreign,
+                _ => StoreError::Exists {
+                    path: path.to_path_buf(),
+                },
             });
         }
         let mut conn = Store::connect(path, rusqlite::OpenFlags::default())?;
@@ -358,9 +378,8 @@ impl Store {
 
     fn open_with(path: &Path, read_only: bool, older_science: bool) -> Result<Store, StoreError> {
         if !path.exists() {
-            return Err(StoreError::Sqlite {
+            return Err(StoreError::Missing {
                 path: path.to_path_buf(),
-                source: rusqlite::Error::InvalidPath(path.to_path_buf()),
             });
         }
         let access = if read_only {

@@ -31,6 +31,14 @@ pub enum LockError {
         /// Who holds it, as it wrote itself into the file.
         holder: String,
     },
+    /// The database's directory does not exist.
+    #[error("database {}: there is no directory {}", db.display(), dir.display())]
+    NoDirectory {
+        /// The database.
+        db: PathBuf,
+        /// Its directory.
+        dir: PathBuf,
+    },
     /// The lock file could not be opened or locked.
     #[error("cannot lock {} (for the database {}): {source}", lock.display(), db.display())]
     Io {
@@ -64,6 +72,15 @@ impl WriterLock {
     /// `holder` (for example `pid 4242 on node-7 since 2026-12-21 18:00:00 UTC`). Refused,
     /// naming the holder, while another process holds it.
     pub fn acquire(db: &Path, holder: &str) -> Result<WriterLock, LockError> {
+        if let Some(dir) = db.parent()
+            && !dir.as_os_str().is_empty()
+            && !dir.is_dir()
+        {
+            return Err(LockError::NoDirectory {
+                db: db.to_path_buf(),
+                dir: dir.to_path_buf(),
+            });
+        }
         let lock = lock_path(db);
         let io = |source| LockError::Io {
             db: db.to_path_buf(),

@@ -446,7 +446,7 @@ fn bench_reports_the_speed_keys() {
             "--contact-prediction-m",
             "0.5",
         ],
-        "physics.contact_prediction_m = 0.5 is out of range: (0, 0.1]",
+        "physics.contact_prediction_m = 0.5: must be more than 0 and at most 0.1",
     );
     fails_with(
         &["bench", "--robots", "plus10", "--physics-hz", "44"],

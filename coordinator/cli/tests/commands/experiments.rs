@@ -515,6 +515,27 @@ fn fidelity_reproduces_the_sample_and_reports_in_fitness_units() {
         "{}",
         String::from_utf8_lossy(&lone_top.stderr)
     );
+    // A sample of no robot is an error, never a NaN median (issue 30; was: `median NaN`
+    // next to "every stored fitness reproduced").
+    let none = command()
+        .args([
+            "fidelity",
+            "--db",
+            a.to_str().unwrap(),
+            "--sample",
+            "top",
+            "--top",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    assert!(!none.status.success());
+    let said = String::from_utf8_lossy(&none.stderr);
+    assert!(
+        said.contains("nothing to check: no valid robot with hinges in the sample (top 0)"),
+        "{said}"
+    );
+    assert!(!said.contains("NaN"), "{said}");
     let bad = command()
         .args([
             "fidelity",

@@ -5,6 +5,7 @@
 mod binary;
 mod cli;
 mod dispatch_faults;
+mod errors;
 mod experiments;
 mod report;
 
