@@ -472,7 +472,8 @@ fn eval_refuses_bad_robots_clearly() {
         &["eval", "--tree", "/no/tree.json"],
         "cannot read /no/tree.json",
     );
-    // 11 hinges in a row leave the 21 x 21 brain grid.
+    // 11 hinges in a row would leave the 21 x 21 brain grid; as 12 modules they are refused
+    // first, by the module limit (no body within the limit can leave the grid).
     let mut t = serde_json::json!({"type": "hinge"});
     for _ in 0..10 {
         t = serde_json::json!({"type": "hinge", "children": {"attachment": t}});
@@ -484,7 +485,7 @@ fn eval_refuses_bad_robots_clearly() {
     );
     fails_with(
         &["eval", "--tree", snake.to_str().unwrap()],
-        "outside the brain grid",
+        "the body has 12 modules, more than the limit of 10 (max_modules)",
     );
     let brain = write(
         dir.path(),
