@@ -84,7 +84,7 @@ pub fn read_tree_within(path: &Path, max_modules: usize) -> Result<BodyTree, Ins
         return Err(InspectError::Invalid {
             path: path.to_path_buf(),
             message: format!(
-                "the body has {modules} modules, more than the limit of {max_modules} (max_modules)"
+                "the body has {modules} modules, more than the limit of {max_modules} (--max-modules)"
             ),
         });
     }

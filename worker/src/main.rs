@@ -71,17 +71,30 @@ struct Args {
     liveness: bool,
 }
 
-/// The error and its causes on one line, each said once: a cause whose text the line already
-/// holds (an error that shows its source in its own message) is left out, and a cause that
-/// holds the whole line (a context that only named the file the cause names) replaces it.
+/// The error and its causes on one line, each said once: a cause the line already ends with
+/// (an error that shows its source at the end of its own message) is left out, and a cause
+/// that holds the whole line as a word of its own (a context that only named the file the
+/// cause names) replaces it.
 fn said_once(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .fold(String::new(), |line, cause| match () {
-            _ if line.contains(&cause) => line,
-            _ if cause.contains(&line) => cause,
-            _ => format!("{line}: {cause}"),
-        })
+    said_once_of(e.chain().map(|c| c.to_string()))
+}
+
+fn said_once_of(causes: impl Iterator<Item = String>) -> String {
+    causes.fold(String::new(), |line, cause| match () {
+        _ if line.is_empty() => cause,
+        _ if line.ends_with(&cause) => line,
+        _ if holds_word(&cause, &line) => cause,
+        _ => format!("{line}: {cause}"),
+    })
+}
+
+/// Whether `text` holds `word` with no letter, digit, `.`, `/`, `_` or `-` right before or
+/// after it.
+fn holds_word(text: &str, word: &str) -> bool {
+    let inside = |c: Option<char>| c.is_some_and(|c| c.is_alphanumeric() || "./_-".contains(c));
+    text.match_indices(word).any(|(at, _)| {
+        !inside(text[..at].chars().next_back()) && !inside(text[at + word.len()..].chars().next())
+    })
 }
 
 fn main() {

@@ -423,6 +423,9 @@ pub struct EvalArgs {
     /// The body tree (JSON tree format).
     #[arg(long)]
     pub tree: PathBuf,
+    /// The module limit (a larger body is refused).
+    #[command(flatten)]
+    pub limits: Limits,
     /// A brain genotype (JSON); without it, a random N(0, 1) brain from --seed.
     #[arg(long, conflicts_with = "seed")]
     pub brain: Option<PathBuf>,
@@ -749,7 +752,11 @@ mod options {
                 trajectory: self.trajectory.clone(),
                 html: self.html.clone(),
                 targets: self.targets.clone(),
-                config: self.physics.to_config(),
+                config: {
+                    let mut config = self.physics.to_config();
+                    config.develop.max_modules = self.limits.max_modules as usize;
+                    config
+                },
             }
         }
     }

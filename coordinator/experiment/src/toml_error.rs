@@ -148,8 +148,17 @@ fn in_words(message: &str) -> String {
         }
         None => found.to_string(),
     };
+    let value = match value.as_str() {
+        "map" => "a table".to_string(),
+        "sequence" => "an array".to_string(),
+        "unit variant" => "this value".to_string(),
+        _ => value,
+    };
     let words = match expected {
         "usize" | "u64" | "u32" | "u16" | "u8" => "a whole number of 0 or more",
+        "a sequence" => "an array",
+        "string only" => "one of the names (a quoted string)",
+        other if other.starts_with("struct ") => "a table",
         "i64" | "i32" | "isize" => "a whole number",
         "f64" | "f32" => "a number",
         "bool" | "a boolean" => "true or false",
@@ -212,7 +221,11 @@ fn clean(name: &str) -> String {
 
 /// The line (1-based) and column (1-based, in characters) of byte `offset` of `text`.
 fn position(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
+    let mut end = offset.min(text.len());
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let before = &text[..end];
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, column)
@@ -274,6 +287,15 @@ mod tests {
         assert_eq!(
             problem("population = \"many\"\n"),
             "line 1: `population`: \"many\" is not a whole number of 0 or more"
+        );
+        // A table expected, and an array where a number was: TOML's words, no Rust names.
+        assert_eq!(
+            problem("learning = 5\n"),
+            "line 1: `learning`: 5 is not a table"
+        );
+        assert_eq!(
+            problem("population = [1]\n"),
+            "line 1: `population`: an array is not a whole number of 0 or more"
         );
     }
 

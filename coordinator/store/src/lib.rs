@@ -40,6 +40,24 @@ use coevo_common::SCIENCE_VERSION;
 use rusqlite::{Connection, OptionalExtension, params};
 use std::path::{Path, PathBuf};
 
+/// Whether the file at `path` is certainly not a coevo database, from its first 100 bytes:
+/// not SQLite at all, or an SQLite file marked by another application (a database whose first
+/// page is still only in its `-wal` file is given the benefit of the doubt).
+fn is_foreign(path: &Path) -> bool {
+    use std::io::Read;
+    let mut header = [0u8; 100];
+    let read = std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut header));
+    if read.is_err() || &header[..16] != b"SQLite format 3\0" {
+        return read.is_ok() || std::fs::metadata(path).is_ok_and(|m| m.len() < 100);
+    }
+    let app = i64::from(u32::from_be_bytes([
+        header[68], header[69], header[70], header[71],
+    ]));
+    let mut wal = path.as_os_str().to_owned();
+    wal.push("-wal");
+    app != schema::APPLICATION_ID && !Path::new(&wal).exists()
+}
+
 /// What is missing of `path`: the file, or already its directory.
 fn missing(path: &Path) -> String {
     match path.parent() {
@@ -308,12 +326,16 @@ impl Store {
     /// written: a database meant for NFS never runs in WAL mode).
     pub fn create_with(path: &Path, journal: JournalMode) -> Result<Store, StoreError> {
         if path.exists() && std::fs::metadata(path).map(|m| m.len() > 0).unwrap_or(true) {
-            // Another file is not "an experiment": it is said as what it is.
-            return Err(match Store::open_read_only(path) {
-                Err(foreign @ StoreError::Foreign { .. }) => foreign,
-                _ => StoreError::Exists {
+            // Another file is not "an experiment": it is said as what it is, from its header
+            // alone (opening it with SQLite could leave -wal and -shm files beside it).
+            return Err(if is_foreign(path) {
+                StoreError::Foreign {
                     path: path.to_path_buf(),
-                },
+                }
+            } else {
+                StoreError::Exists {
+                    path: path.to_path_buf(),
+                }
             });
         }
         let mut conn = Store::connect(path, rusqlite::OpenFlags::default())?;
@@ -496,6 +518,41 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_new_database_over_a_file_says_what_the_file_is_and_touches_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("a.sqlite");
+        drop(Store::create(&db).unwrap());
+        let before: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .count()
+            .to_string()
+            .into();
+        let e = Store::create(&db).err().expect("refused");
+        assert!(matches!(e, StoreError::Exists { .. }), "{e}");
+        let after: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .count()
+            .to_string()
+            .into();
+        assert_eq!(before, after, "no -wal or -shm file appeared");
+        for (name, bytes) in [
+            ("notes.txt", b"my notes\n".to_vec()),
+            ("long.txt", vec![b'x'; 4096]),
+        ] {
+            let file = dir.path().join(name);
+            std::fs::write(&file, &bytes).unwrap();
+            let e = Store::create(&file).err().expect("refused");
+            assert!(matches!(e, StoreError::Foreign { .. }), "{name}: {e}");
+            assert_eq!(std::fs::read(&file).unwrap(), bytes);
+        }
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            3,
+            "nothing beside the files"
+        );
+    }
 
     #[test]
     fn a_new_database_has_16_kib_pages_in_either_journal_mode() {

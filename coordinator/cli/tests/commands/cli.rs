@@ -485,7 +485,7 @@ fn eval_refuses_bad_robots_clearly() {
     );
     fails_with(
         &["eval", "--tree", snake.to_str().unwrap()],
-        "the body has 12 modules, more than the limit of 10 (max_modules)",
+        "the body has 12 modules, more than the limit of 10 (--max-modules)",
     );
     let brain = write(
         dir.path(),

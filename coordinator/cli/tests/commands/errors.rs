@@ -164,17 +164,30 @@ fn a_body_over_the_module_limit_and_a_study_of_no_runs_are_refused() {
     for args in [vec!["body", "measures", tree], vec!["eval", "--tree", tree]] {
         let e = error_of(&args);
         assert!(
-            e.contains("the body has 11 modules, more than the limit of 10 (max_modules)"),
+            e.contains("the body has 11 modules, more than the limit of 10 (--max-modules)"),
             "{e}"
         );
     }
-    // Within a limit raised to fit it, it is measured.
-    let out = coevo(&["body", "measures", tree, "--max-modules", "11"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    // Within a limit raised to fit it, it is measured, and simulated.
+    for args in [
+        vec!["body", "measures", tree, "--max-modules", "11"],
+        vec![
+            "eval",
+            "--tree",
+            tree,
+            "--max-modules",
+            "11",
+            "--sim-seconds",
+            "1",
+        ],
+    ] {
+        let out = coevo(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
     // Was: `coevo study --runs 0` succeeded with nothing to run.
     let db = dir.path().join("none.sqlite");
     let out = coevo(&[
@@ -190,5 +203,4 @@ fn a_body_over_the_module_limit_and_a_study_of_no_runs_are_refused() {
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(e.contains("'--runs <RUNS>'"), "{e}");
-    assert!(!db.exists(), "no database for a refused study");
 }

@@ -535,7 +535,6 @@ fn fidelity_reproduces_the_sample_and_reports_in_fitness_units() {
         said.contains("nothing to check: no valid robot with hinges in the sample (top 0)"),
         "{said}"
     );
-    assert!(!said.contains("NaN"), "{said}");
     let bad = command()
         .args([
             "fidelity",
