@@ -71,30 +71,9 @@ struct Args {
     liveness: bool,
 }
 
-/// The error and its causes on one line, each said once: a cause the line already ends with
-/// (an error that shows its source at the end of its own message) is left out, and a cause
-/// that holds the whole line as a word of its own (a context that only named the file the
-/// cause names) replaces it.
+/// The error and its causes on one line, each said once.
 fn said_once(e: &anyhow::Error) -> String {
-    said_once_of(e.chain().map(|c| c.to_string()))
-}
-
-fn said_once_of(causes: impl Iterator<Item = String>) -> String {
-    causes.fold(String::new(), |line, cause| match () {
-        _ if line.is_empty() => cause,
-        _ if line.ends_with(&cause) => line,
-        _ if holds_word(&cause, &line) => cause,
-        _ => format!("{line}: {cause}"),
-    })
-}
-
-/// Whether `text` holds `word` with no letter, digit, `.`, `/`, `_` or `-` right before or
-/// after it.
-fn holds_word(text: &str, word: &str) -> bool {
-    let inside = |c: Option<char>| c.is_some_and(|c| c.is_alphanumeric() || "./_-".contains(c));
-    text.match_indices(word).any(|(at, _)| {
-        !inside(text[..at].chars().next_back()) && !inside(text[at + word.len()..].chars().next())
-    })
+    coevo_threads::error_line::said_once(e.chain().map(|c| c.to_string()))
 }
 
 fn main() {

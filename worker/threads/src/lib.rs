@@ -7,12 +7,14 @@
 //!
 //! ## Layout
 //!
+//! * [`error_line`]: how both binaries say an error, its causes on one line, each once;
 //! * [`eval_fn`]: what a thread does with a job ([`eval_fn::EvalFn`]), and the science as one;
 //! * [`spare_threads`]: the pool of a machine's evaluation threads, and the episodes of a
 //!   batch run on the idle ones (same bits however many);
 //! * this file: [`thread_cpu_seconds`], [`evaluate_timed`], [`evaluate_caught`],
 //!   [`panic_message`].
 
+pub mod error_line;
 pub mod eval_fn;
 pub mod spare_threads;
 
